@@ -72,6 +72,20 @@ def _pair(name: str, value: Any) -> tuple[float, float]:
     return (_finite(f'{name}[0]', items[0]), _finite(f'{name}[1]', items[1]))
 
 
+def _plain_floats(pair_1: Any, pair_2: Any, *scalars: Any) -> bool:
+    """True if both pairs are 2-tuples and every value a finite float (nothing to convert).
+
+    The fast path of the input checks on the single-impact API: a sum of finite floats is
+    finite unless it overflows, and then the field-by-field checks decide.
+    """
+    if type(pair_1) is not tuple or type(pair_2) is not tuple:
+        return False
+    if len(pair_1) != 2 or len(pair_2) != 2:
+        return False
+    values = (*pair_1, *pair_2, *scalars)
+    return all(type(v) is float for v in values) and math.isfinite(sum(values))
+
+
 @dataclass(frozen=True, slots=True)
 class BodyState:
     """One vehicle at the instant of impact: SI units, world frame (REP 103).
@@ -98,6 +112,10 @@ class BodyState:
     fixed: bool = False
 
     def __post_init__(self) -> None:
+        if _plain_floats(self.position_m, self.velocity_mps, self.yaw_rate_rad_s, self.yaw_rad,
+                         self.mass_kg, self.yaw_inertia_kg_m2) and self.fixed is False:
+            if self.mass_kg > 0.0 and self.yaw_inertia_kg_m2 > 0.0:
+                return   # nothing to convert, nothing wrong (the checks below agree)
         label = f'body {self.id!r}'
         setattr_ = object.__setattr__
         setattr_(self, 'fixed', bool(self.fixed))
@@ -125,8 +143,11 @@ class ContactPlane:
     normal: tuple[float, float]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'point_m', _pair('point_m', self.point_m))
-        normal = _pair('normal', self.normal)
+        if _plain_floats(self.point_m, self.normal):
+            normal = self.normal
+        else:
+            object.__setattr__(self, 'point_m', _pair('point_m', self.point_m))
+            normal = _pair('normal', self.normal)
         # |n| as the batch API computes it (bit for bit): sqrt of the sum of squares.
         length = math.sqrt(normal[0] * normal[0] + normal[1] * normal[1])
         if abs(length - 1.0) > UNIT_NORMAL_TOL:

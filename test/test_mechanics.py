@@ -335,6 +335,20 @@ def test_bad_body(field, value, match):
         BodyState(**kwargs)
 
 
+def test_body_and_plane_inputs_are_converted_to_plain_floats():
+    # Ints and numpy scalars take the field-by-field path and come out as floats; finite
+    # values whose sum overflows are still accepted (the fast check only looks at the sum).
+    body = BodyState('audi', 1500, np.float64(2500.0), (np.float64(1.0), 2), [3, 4.0], 0, 1)
+    assert body == BodyState('audi', 1500.0, 2500.0, (1.0, 2.0), (3.0, 4.0), 0.0, 1.0)
+    assert all(type(v) is float for v in (body.mass_kg, body.yaw_inertia_kg_m2, *body.position_m,
+                                          *body.velocity_mps, body.yaw_rate_rad_s, body.yaw_rad))
+    huge = BodyState('audi', 1500.0, 2500.0, (1e308, 1e308), (0.0, 0.0), 0.0)
+    assert huge.position_m == (1e308, 1e308)
+    plane = ContactPlane([np.float64(1e308), 1e308], (0, 1))
+    assert plane.point_m == (1e308, 1e308) and plane.normal == (0.0, 1.0)
+    assert all(type(v) is float for v in (*plane.point_m, *plane.normal))
+
+
 def test_bad_plane_and_scene():
     with pytest.raises(ValueError, match='normal must be a unit vector'):
         ContactPlane((0.0, 0.0), (1.0, 1.0))
