@@ -24,15 +24,14 @@ class SolvedImpact:
 
     @cached_property
     def _post_impact_states(self) -> tuple[StateSample, StateSample]:
+        # Built field by field: dataclasses.replace() introspects the fields on every call, a
+        # cost on the solver's latency path.
         states = []
         for before, outcome in zip(self.event.states, self.result.vehicles, strict=True):
-            states.append(
-                replace(
-                    before,
-                    velocity_mps=cast(tuple[float, float], tuple(outcome.velocity_mps)),
-                    yaw_rate_rad_s=outcome.yaw_rate_rad_s,
-                )
-            )
+            velocity = outcome.velocity_mps
+            states.append(StateSample(before.vehicle_id, before.stamp_ns, before.position_m,
+                                      before.yaw_rad, (velocity[0], velocity[1]),
+                                      outcome.yaw_rate_rad_s))
         return states[0], states[1]
 
 
