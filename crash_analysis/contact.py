@@ -506,11 +506,14 @@ class ContactDetector:
                 self._set_contact(pair, first, second, False)
         if hi == lo:
             return events
-        stamps = sorted(set(first.stamps[bisect_right(first.stamps, lo):
-                                         bisect_left(first.stamps, hi)])
-                        | set(second.stamps[bisect_right(second.stamps, lo):
-                                            bisect_left(second.stamps, hi)]))
-        bounds = [lo, *stamps, hi]
+        # The samples of either vehicle strictly inside (lo, hi) split it into sub-intervals
+        # on which both motions are single segments; usually there are none.
+        i1, j1 = bisect_right(first.stamps, lo), bisect_left(first.stamps, hi)
+        i2, j2 = bisect_right(second.stamps, lo), bisect_left(second.stamps, hi)
+        if i1 >= j1 and i2 >= j2:
+            bounds = [lo, hi]
+        else:
+            bounds = [lo, *sorted(set(first.stamps[i1:j1]) | set(second.stamps[i2:j2])), hi]
         for a_ns, b_ns in zip(bounds[:-1], bounds[1:], strict=True):
             seg1 = first.segments[bisect_right(first.stamps, a_ns) - 1]
             seg2 = second.segments[bisect_right(second.stamps, a_ns) - 1]
