@@ -33,8 +33,11 @@ sys.path.insert(0, str(HERE))
 import bench_solver_node as bench  # noqa: E402  (the episode geometry and helpers)
 
 
-STAGES = ('enter', 'solve0', 'solve1', 'build0', 'build1', 'publish0', 'published')
-STAGE_NAMES = {('enter', 'solve0'): 'callback entry -> solve (convert, detect)',
+STAGES = ('enter', 'detect0', 'detect1', 'solve0', 'solve1', 'build0', 'build1', 'publish0',
+          'published')
+STAGE_NAMES = {('enter', 'detect0'): 'callback entry -> detect (decode, convert, checks)',
+               ('detect0', 'detect1'): 'ContactDetector.add_sample',
+               ('detect1', 'solve0'): '-> solve',
                ('solve0', 'solve1'): 'solve_contact',
                ('solve1', 'build0'): '-> build',
                ('build0', 'build1'): 'build ImpactResult',
@@ -69,6 +72,17 @@ def run_solver_child(out: str, ros_args: list[str]) -> int:
             marks['enter'].append(entered)
 
     solver_node.SolverNode._on_state = marked_on_state
+    add_sample = solver_node.ContactDetector.add_sample
+
+    def marked_add_sample(self, sample):
+        started = time.perf_counter_ns()
+        events = add_sample(self, sample)
+        if any(event.kind == 'impact' for event in events):
+            marks['detect0'].append(started)
+            marks['detect1'].append(time.perf_counter_ns())
+        return events
+
+    solver_node.ContactDetector.add_sample = marked_add_sample
     solver_node.solve_contact = _timed(marks, 'solve0', 'solve1', solver_node.solve_contact)
     solver_node.impact_msg_from_solved = _timed(marks, 'build0', 'build1',
                                                 solver_node.impact_msg_from_solved)
