@@ -12,7 +12,9 @@ then the timed b1; the relay gets four messages, the 4th timed), solver and rela
 alternating. Printed: median and p90 of each stage in microseconds.
 
 The wrapping costs about a microsecond per mark; the solver's stages are the calls its
-callback makes (convert + detect, solve, build the ImpactResult, serialize, publish).
+callback makes (decoding and input checks, ContactDetector.add_sample, solve, build the
+ImpactResult, serialize, publish). bench_callback_idle.py times the same callback in one
+process, hot and after idling.
 """
 
 import argparse
