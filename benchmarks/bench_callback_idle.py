@@ -7,10 +7,9 @@ No second process and no subscriber: a SolverNode is built from bench_solver_nod
 parameters and its raw state callback is called directly with serialized VehicleState bytes,
 the latency episodes of that benchmark (a0, b0, a1, then b1, the sample that completes the
 contact). Before b1 the process sleeps --idle-ms (bench_solver_node.py waits 15 ms), then b1's
-callback is timed, stage by stage, with time.perf_counter_ns() marks around
-ContactDetector.add_sample, solve_contact, impact_msg_from_solved, the compiled serializer
-and the impact's publish (to a topic nobody subscribes to). Printed: the median of each stage
-in microseconds per idle time.
+callback is timed, stage by stage, with the marks of bench_latency_breakdown.py
+(mark_solver_stages; the impact is published to a topic nobody subscribes to). Printed: the
+median of each stage in microseconds per idle time.
 
 What it shows: the same Python code takes several times longer after an idle of a few
 milliseconds than in a hot loop, with nothing else running in the process, so the stage
@@ -19,7 +18,6 @@ times of bench_latency_breakdown.py are set by how much code and data a stage to
 """
 
 import argparse
-from collections import defaultdict
 import os
 from pathlib import Path
 import statistics
@@ -31,20 +29,8 @@ import time
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import bench_latency_breakdown as breakdown  # noqa: E402  (the stage marks)
 import bench_solver_node as bench  # noqa: E402  (episode geometry and parameters)
-
-
-STAGES = ('decode and checks', 'add_sample', 'solve_contact', 'build ImpactResult',
-          'serialize', 'publish', 'callback')
-
-
-def _timed(marks: dict[str, list[int]], name: str, function):
-    def wrapper(*args, **kwargs):
-        started = time.perf_counter_ns()
-        result = function(*args, **kwargs)
-        marks[name].append(time.perf_counter_ns() - started)
-        return result
-    return wrapper
 
 
 def main() -> int:
@@ -65,42 +51,24 @@ def main() -> int:
     params = Path(tempfile.mkdtemp(prefix='bench_callback_idle_')) / 'params.yaml'
     bench.write_params(params, ['a', 'b'], '/idle')
     rclpy.init(args=['--ros-args', '--params-file', str(params), '--log-level', 'warn'])
-    marks: dict[str, list[int]] = defaultdict(list)
-    add_sample = solver_node.ContactDetector.add_sample
-
-    def marked_add_sample(self, sample):
-        started = time.perf_counter_ns()
-        events = add_sample(self, sample)
-        if events:
-            marks['add_sample'].append(time.perf_counter_ns() - started)
-            marks['add_sample started'].append(started)
-        return events
-
-    solver_node.ContactDetector.add_sample = marked_add_sample
-    solver_node.solve_contact = _timed(marks, 'solve_contact', solver_node.solve_contact)
-    solver_node.impact_msg_from_solved = _timed(marks, 'build ImpactResult',
-                                                solver_node.impact_msg_from_solved)
+    marks: dict[str, list[int]] = {name: [] for name in breakdown.STAGES}
+    breakdown.mark_solver_stages(marks)
     node = solver_node.SolverNode(node_name='bench_callback_idle')
-    node._serialize_impact = _timed(marks, 'serialize', node._serialize_impact)
-    node._impact_pub.publish = _timed(marks, 'publish', node._impact_pub.publish)
-
-    probe = bench.Bench.__new__(bench.Bench)     # only its state() message builder
-    probe.VehicleState = solver_node.VehicleState
 
     def state(vehicle_id: str, stamp_ns: int, x: float, vx: float) -> bytes:
-        return serialize_message(bench.Bench.state(probe, vehicle_id, stamp_ns, x, 0.0, vx))
+        return serialize_message(
+            bench.state_msg(solver_node.VehicleState, vehicle_id, stamp_ns, x, 0.0, vx))
 
     x0 = 0.5 * (bench.LENGTH + bench.LAT_GAP_M)
     dx = bench.SPEED * bench.LAT_DT_NS / bench.NS
     episode = 0
-    print(f'solver callback of the contact-completing sample, {args.episodes} episodes per '
-          f'idle time, medians (us)')
-    print(f'  {"idle before it":24}' + ''.join(f'{f"{ms:g} ms":>10}' for ms in idles_ms))
-    rows: dict[str, list[float]] = {stage: [] for stage in STAGES}
+    stages = {**breakdown.STAGE_NAMES, ('enter', 'returned'): 'whole callback'}
+    rows: dict[tuple[str, str], list[float]] = {stage: [] for stage in stages}
     try:
         for idle_ms in idles_ms:
-            marks.clear()
-            entered = []
+            for values in marks.values():
+                values.clear()
+            marks['returned'] = []
             for _ in range(bench.WARMUP + args.episodes):
                 t0 = 10 * bench.NS + episode * bench.EPISODE_JUMP_NS
                 t1 = t0 + bench.LAT_DT_NS
@@ -112,25 +80,24 @@ def main() -> int:
                 timed = state('b', t1, x0 - dx, -bench.SPEED)
                 if idle_ms:
                     time.sleep(idle_ms / 1e3)
-                started = time.perf_counter_ns()
                 node._on_state(timed, 'b')
-                marks['callback'].append(time.perf_counter_ns() - started)
-                entered.append(started)
-            if len(marks['publish']) != len(entered):
-                print(f'FAILED: {len(marks["publish"])} impacts for {len(entered)} contacts',
-                      file=sys.stderr)
+                marks['returned'].append(time.perf_counter_ns())
+            if len(marks['enter']) != len(marks['returned']):
+                print(f'FAILED: {len(marks["enter"])} impacts for {len(marks["returned"])} '
+                      'contacts', file=sys.stderr)
                 return 1
-            marks['decode and checks'] = [
-                a - e for e, a in zip(entered, marks['add_sample started'], strict=True)]
-            for stage in STAGES:
-                rows[stage].append(statistics.median(marks[stage][bench.WARMUP:]) / 1e3)
+            for a, b in stages:
+                durations = [y - x for x, y in zip(marks[a], marks[b], strict=True)]
+                rows[(a, b)].append(statistics.median(durations[bench.WARMUP:]) / 1e3)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    for stage in STAGES:
-        print(f'  {stage:24}' + ''.join(f'{v:10.0f}' for v in rows[stage]))
-    print('  (callback: the whole call, the post-impact states published after the result '
-          'included)')
+    print(f'solver callback of the contact-completing sample, {args.episodes} episodes per '
+          'idle time, medians (us)')
+    print(f'  {"idle before it":52}' + ''.join(f'{f"{ms:g} ms":>9}' for ms in idles_ms))
+    for stage, name in stages.items():
+        print(f'  {name:52}' + ''.join(f'{v:9.0f}' for v in rows[stage]))
+    print('  (whole callback: the post-impact states, published after the result, included)')
     return 0
 
 

@@ -56,14 +56,13 @@ def _timed(marks: dict[str, list[int]], before: str, after: str, function):
     return wrapper
 
 
-def run_solver_child(out: str, ros_args: list[str]) -> int:
-    """The installed solver's main(), its callback's stages marked; marks to out at exit."""
-    import atexit
+def mark_solver_stages(marks: dict[str, list[int]]) -> None:
+    """Wrap the solver's contact path in marks (STAGES), for callbacks that solve an impact.
 
+    Patches crash_analysis.solver_node, so it takes effect for nodes built afterwards.
+    """
     from crash_analysis import solver_node
 
-    marks: dict[str, list[int]] = {name: [] for name in STAGES}
-    atexit.register(lambda: Path(out).write_text(json.dumps(marks)))
     on_state = solver_node.SolverNode._on_state
 
     def marked_on_state(self, msg, vehicle_id):
@@ -97,6 +96,17 @@ def run_solver_child(out: str, ros_args: list[str]) -> int:
                                           self._impact_pub.publish)
 
     solver_node.SolverNode.__init__ = marked_init
+
+
+def run_solver_child(out: str, ros_args: list[str]) -> int:
+    """The installed solver's main(), its callback's stages marked; marks to out at exit."""
+    import atexit
+
+    from crash_analysis import solver_node
+
+    marks: dict[str, list[int]] = {name: [] for name in STAGES}
+    atexit.register(lambda: Path(out).write_text(json.dumps(marks)))
+    mark_solver_stages(marks)
     return solver_node.main(ros_args)
 
 

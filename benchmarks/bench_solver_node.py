@@ -130,6 +130,15 @@ def relay_child(executor: str, env: dict[str, str], work: Path) -> Child:
                  env, work)
 
 
+def state_msg(msg_type, vehicle_id: str, stamp_ns: int, x: float, y: float, vx: float):
+    """A VehicleState in frame 'map' moving along x (heading 0 or pi by the sign of vx)."""
+    msg = msg_type(vehicle_id=vehicle_id, x=x, y=y, yaw=0.0 if vx >= 0 else math.pi, vx=vx,
+                   vy=0.0, yaw_rate=0.0)
+    msg.header.frame_id = 'map'
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS)
+    return msg
+
+
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     if not ordered:
@@ -217,11 +226,7 @@ class Bench:
         return self.pubs[topic]
 
     def state(self, vehicle_id: str, stamp_ns: int, x: float, y: float, vx: float):
-        msg = self.VehicleState(vehicle_id=vehicle_id, x=x, y=y,
-                                yaw=0.0 if vx >= 0 else math.pi, vx=vx, vy=0.0, yaw_rate=0.0)
-        msg.header.frame_id = 'map'
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS)
-        return msg
+        return state_msg(self.VehicleState, vehicle_id, stamp_ns, x, y, vx)
 
     def spin_until(self, predicate, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
