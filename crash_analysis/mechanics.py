@@ -112,10 +112,10 @@ class BodyState:
     fixed: bool = False
 
     def __post_init__(self) -> None:
-        if _plain_floats(self.position_m, self.velocity_mps, self.yaw_rate_rad_s, self.yaw_rad,
-                         self.mass_kg, self.yaw_inertia_kg_m2) and self.fixed is False:
-            if self.mass_kg > 0.0 and self.yaw_inertia_kg_m2 > 0.0:
-                return   # nothing to convert, nothing wrong (the checks below agree)
+        if (_plain_floats(self.position_m, self.velocity_mps, self.yaw_rate_rad_s, self.yaw_rad,
+                          self.mass_kg, self.yaw_inertia_kg_m2)
+                and self.fixed is False and self.mass_kg > 0.0 and self.yaw_inertia_kg_m2 > 0.0):
+            return   # nothing to convert, nothing wrong (the checks below agree)
         label = f'body {self.id!r}'
         setattr_ = object.__setattr__
         setattr_(self, 'fixed', bool(self.fixed))
