@@ -1,13 +1,12 @@
 """Conversions between ROS 2 messages and the core's values (the only place that knows both)."""
 
 import math
+from typing import TypeVar
 
 from builtin_interfaces.msg import Time
 from crash_analysis_msgs.msg import ImpactResult as ImpactResultMsg
+from crash_analysis_msgs.msg import PlanarState, VehicleState
 from crash_analysis_msgs.msg import VehicleProperties as VehiclePropertiesMsg
-from crash_analysis_msgs.msg import (
-    VehicleState,
-)
 from geometry_msgs.msg import Point, Vector3
 from nav_msgs.msg import Odometry
 
@@ -17,6 +16,7 @@ from crash_analysis.vehicle import VehicleProperties
 
 
 NS_PER_S = 1_000_000_000
+PlanarStateOrState = TypeVar('PlanarStateOrState', PlanarState, VehicleState)
 
 
 def stamp_ns_from_msg(stamp: Time) -> int:
@@ -106,6 +106,11 @@ def fill_state_msg(msg: VehicleState, sample: StateSample, frame_id: str) -> Veh
     header._stamp._sec, header._stamp._nanosec = divmod(int(sample.stamp_ns), NS_PER_S)
     header._frame_id = str(frame_id)
     msg._vehicle_id = str(sample.vehicle_id)
+    return fill_planar_msg(msg, sample)
+
+
+def fill_planar_msg(msg: PlanarStateOrState, sample: StateSample) -> PlanarStateOrState:
+    """Write a core sample's pose and velocities into a PlanarState or VehicleState (slots)."""
     msg._x, msg._y = float(sample.position_m[0]), float(sample.position_m[1])
     msg._yaw = float(sample.yaw_rad)
     msg._vx, msg._vy = float(sample.velocity_mps[0]), float(sample.velocity_mps[1])
@@ -155,7 +160,7 @@ def impact_msg_from_solved(
     """Return the ImpactResult message carrying every output of one solved impact.
 
     With ``into``, every field of that message is overwritten and it is returned: a publisher
-    that reuses one message saves building its 17 sub-messages on each impact (rclpy copies a
+    that reuses one message saves building its 16 sub-messages on each impact (rclpy copies a
     message out when it is published, so reuse after publish() is safe). Slots are written
     directly, see the note above fill_state_msg.
     """
@@ -189,8 +194,8 @@ def impact_msg_from_solved(
     for index, target in enumerate((msg._vehicle_1, msg._vehicle_2)):
         outcome = result.vehicles[index]
         target._vehicle_id = str(event.vehicle_ids[index])
-        fill_state_msg(target._pre_impact, event.states[index], frame_id)
-        fill_state_msg(target._post_impact, post_states[index], frame_id)
+        fill_planar_msg(target._pre_impact, event.states[index])
+        fill_planar_msg(target._post_impact, post_states[index])
         _set_xy(target._lever_arm, event.lever_arms_m[index])
         _set_xy(target._delta_v, outcome.delta_v_mps)
         target._delta_v_magnitude = float(outcome.delta_v_magnitude_mps)
@@ -218,10 +223,15 @@ def impact_msg_from_solved(
 def contact_event_from_impact_msg(msg: ImpactResultMsg) -> ContactEvent:
     """Return the contact an ImpactResult was solved for (its pre-impact states and plane)."""
     vehicles = (msg.vehicle_1, msg.vehicle_2)
-    states = tuple(sample_from_state_msg(v.pre_impact) for v in vehicles)
+    stamp_ns = stamp_ns_from_msg(msg.header.stamp)
+    states = tuple(
+        sample_from_state_values(v.vehicle_id, stamp_ns, v.pre_impact.x, v.pre_impact.y,
+                                 v.pre_impact.yaw, v.pre_impact.vx, v.pre_impact.vy,
+                                 v.pre_impact.yaw_rate)
+        for v in vehicles)
     return ContactEvent(
         kind='impact', vehicle_ids=(vehicles[0].vehicle_id, vehicles[1].vehicle_id),
-        stamp_ns=stamp_ns_from_msg(msg.header.stamp), states=(states[0], states[1]),
+        stamp_ns=stamp_ns, states=(states[0], states[1]),
         point_m=(msg.contact_point.x, msg.contact_point.y),
         normal=(msg.contact_normal.x, msg.contact_normal.y), feature=msg.contact_feature,
         lever_arms_m=((vehicles[0].lever_arm.x, vehicles[0].lever_arm.y),

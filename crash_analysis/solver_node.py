@@ -164,7 +164,7 @@ class SolverNode(Node):
             qos_overriding_options=OVERRIDABLE)
         # One message of each kind, refilled for every impact (see impact_msg_from_solved),
         # published as bytes packed by a serializer compiled from the message class: rclpy's
-        # own conversion of the 17 sub-messages costs three times as much (see cdr.py).
+        # own conversion of the 16 sub-messages costs three times as much (see cdr.py).
         self._impact_msg = ImpactResultMsg()
         self._serialize_impact = compile_serializer(ImpactResultMsg)
         self._post_msgs: dict[str, VehicleState] = {}

@@ -8,6 +8,7 @@ find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VehicleState.msg"
+  "msg/PlanarState.msg"
   "msg/VehicleProperties.msg"
   "msg/VehicleImpact.msg"
   "msg/ImpactResult.msg"

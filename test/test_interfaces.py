@@ -2,7 +2,13 @@
 
 import math
 
-from crash_analysis_msgs.msg import ImpactResult, VehicleImpact, VehicleProperties, VehicleState
+from crash_analysis_msgs.msg import (
+    ImpactResult,
+    PlanarState,
+    VehicleImpact,
+    VehicleProperties,
+    VehicleState,
+)
 from crash_analysis_msgs.srv import SolveImpact
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -24,9 +30,11 @@ def _impact() -> ImpactResult:
                        warnings=['slip reversal: |mu| > |mu0|', 'second'])
     msg.header.frame_id = 'map'
     msg.contact_normal.x, msg.contact_normal.y = math.cos(0.3), math.sin(0.3)
-    msg.vehicle_1 = VehicleImpact(vehicle_id='audi', pre_impact=_state('audi', 1.0),
-                                  post_impact=_state('audi', 1.0), pdof=-12.5, pdof_clock=12,
-                                  ees=7.5, fixed=False)
+    msg.vehicle_1 = VehicleImpact(
+        vehicle_id='audi', pre_impact=PlanarState(x=1.0, y=-2.5, yaw=0.3, vx=14.9, vy=-1.3,
+                                                  yaw_rate=0.38),
+        post_impact=PlanarState(x=1.0, y=-2.5, yaw=0.3, vx=9.1, vy=2.2, yaw_rate=-0.9),
+        pdof=-12.5, pdof_clock=12, ees=7.5, fixed=False)
     msg.vehicle_2 = VehicleImpact(vehicle_id='wall', fixed=True, pdof=math.nan)
     return msg
 

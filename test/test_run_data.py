@@ -204,6 +204,11 @@ def state_dict(vehicle_id: str, ns: int, x, y, yaw, vx, vy, w, frame_id='world')
             'yaw_rate': float(w)}
 
 
+def planar_dict(x, y, yaw, vx, vy, w) -> dict:
+    return {'x': float(x), 'y': float(y), 'yaw': float(yaw), 'vx': float(vx), 'vy': float(vy),
+            'yaw_rate': float(w)}
+
+
 def _vec(v) -> dict:
     return {'x': float(v[0]), 'y': float(v[1]), 'z': 0.0}
 
@@ -215,10 +220,8 @@ def impact_dict(run: RunData, imp: ImpactMarker) -> dict:
         i = int(np.searchsorted(track.stamp_ns, imp.stamp_ns))
         x, y = track.position_m[i]
         yaw = track.yaw_rad[i]
-        pre = state_dict(vid, imp.stamp_ns, x, y, yaw, *imp.pre_velocity_mps[k],
-                         imp.pre_yaw_rate_rad_s[k])
-        post = state_dict(vid, imp.stamp_ns, x, y, yaw, *imp.post_velocity_mps[k],
-                          imp.post_yaw_rate_rad_s[k])
+        pre = planar_dict(x, y, yaw, *imp.pre_velocity_mps[k], imp.pre_yaw_rate_rad_s[k])
+        post = planar_dict(x, y, yaw, *imp.post_velocity_mps[k], imp.post_yaw_rate_rad_s[k])
         vehicles.append({
             'vehicle_id': vid, 'pre_impact': pre, 'post_impact': post,
             'lever_arm': _vec(imp.point_m - track.position_m[i]),

@@ -1,8 +1,8 @@
 # What one impact did to one vehicle. Vectors in the world frame of the ImpactResult header.
 
 string vehicle_id
-VehicleState pre_impact              # state at the instant of contact, as used by the solver
-VehicleState post_impact             # state right after the impulse (same pose, new velocities)
+PlanarState pre_impact               # state at the header's stamp (contact), as used by the solver
+PlanarState post_impact              # state right after the impulse (same pose, new velocities)
 geometry_msgs/Vector3 lever_arm      # m, from this vehicle's CG to the impulse point (z = 0)
 geometry_msgs/Vector3 delta_v        # m/s, post minus pre CG velocity (z = 0)
 float64 delta_v_magnitude            # m/s
