@@ -2,7 +2,7 @@
 
     ./dev shell python benchmarks/bench_solver_node.py [--episodes 200] [--seconds 10]
         [--executors single,events] [--domain 120] [--solver-log-level warn]
-        [--receive message|raw]
+        [--receive message|raw] [--approach N]
 
 For each executor ('single' = SingleThreadedExecutor, 'events' = rclpy.experimental's
 EventsExecutor) the installed ``solver`` executable runs in its own process with its
@@ -17,6 +17,11 @@ topics under ``/<executor>/`` so that the solvers of both executors can run at o
    received in this process, deserialized (default) or, with --receive raw, as it arrives
    (decoded after the timestamp, for both paths alike). Baseline: benchmarks/relay_node.py
    (subscribe VehicleState, republish it) driven the same way, only the 4th message timed.
+   With --approach N the contact ends a stream instead: N samples per vehicle of the
+   approach first, at 100 Hz per vehicle (a message every 5 ms, this process spinning in
+   between), then a0, b0, a1, 5 ms, b1; the relay gets as many messages at the same pace,
+   the last timed. That keeps both paths' receiving and the detector busy, but not the
+   solver's contact path (solve, build, publish), which only a contact runs.
    Relays and solvers of both executors are up together and the episodes are interleaved
    round robin, so that all four paths see the same machine load (the machine is shared;
    absolute figures drift between runs, the paired ratios much less).
@@ -233,7 +238,7 @@ class Bench:
         while time.monotonic() < deadline:
             if predicate():
                 return True
-            self.executor.spin_once(timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=min(0.01, max(0.0, deadline - time.monotonic())))
         return predicate()
 
     def spin_for(self, duration_s: float) -> None:
@@ -277,36 +282,59 @@ class Bench:
 # -- latency ------------------------------------------------------------------------------
 
 
-def solver_episode(bench: Bench, prefix: str, t0: int) -> tuple[float, float] | None:
-    """One contact episode; returns (publish(b1) -> ImpactResult s, node solve_time s)."""
+def episode_wait_s(approach: int) -> float:
+    """The wait between messages of an episode: half a sample period in a stream, else none."""
+    return 0.5 * LAT_DT_NS / NS if approach else 0.0
+
+
+def solver_episode(bench: Bench, prefix: str, t0: int,
+                   approach: int = 0) -> tuple[float, float] | None:
+    """One contact episode; returns (publish(b1) -> ImpactResult s, node solve_time s).
+
+    approach = 0: a0, b0, a1, IDLE_S, then b1 (timed). approach = M > 0: a stream of both
+    vehicles at 1 / LAT_DT_NS each, M samples of the approach before a0, b0, alternating a
+    and b half a period apart, then a1, half a period, and b1 (timed).
+    """
     pa = bench.publisher(f'{prefix}/vehicles/a/state')
     pb = bench.publisher(f'{prefix}/vehicles/b/state')
     impacts = bench.watch_impacts(f'{prefix}/impacts')
     x0 = 0.5 * (LENGTH + LAT_GAP_M)
     dx = SPEED * LAT_DT_NS / NS
-    t1 = t0 + LAT_DT_NS
-    pa.publish(bench.state('a', t0, -x0, 0.0, SPEED))
-    pb.publish(bench.state('b', t0, x0, 0.0, -SPEED))
-    pa.publish(bench.state('a', t1, -x0 + dx, 0.0, SPEED))
-    bench.spin_for(IDLE_S)
-    timed = bench.state('b', t1, x0 - dx, 0.0, -SPEED)
+    stamp = [t0 + (k + approach) * LAT_DT_NS for k in range(-approach, 2)]
+    sends = []
+    for k in range(-approach, 2):
+        t = stamp[k + approach]
+        sends.append((pa, bench.state('a', t, -x0 + k * dx, 0.0, SPEED)))
+        sends.append((pb, bench.state('b', t, x0 - k * dx, 0.0, -SPEED)))
+    t_lo, t1 = stamp[-2], stamp[-1]
+    for pub, msg in sends[:-1]:
+        pub.publish(msg)
+        if approach:
+            bench.spin_for(episode_wait_s(approach))
+    if not approach:
+        bench.spin_for(IDLE_S)
     impacts.clear()
     sent = time.perf_counter_ns()
-    pb.publish(timed)
-    if not bench.spin_until(lambda: any(t0 < i[1] <= t1 for i in impacts), 1.0):
+    pb.publish(sends[-1][1])
+    if not bench.spin_until(lambda: any(t_lo < i[1] <= t1 for i in impacts), 1.0):
         return None
-    recv, _, solve_time = next(i for i in impacts if t0 < i[1] <= t1)
+    recv, _, solve_time = next(i for i in impacts if t_lo < i[1] <= t1)
     return (recv - sent) / NS, solve_time
 
 
-def relay_episode(bench: Bench, prefix: str, t0: int) -> tuple[float, float] | None:
-    """Same pattern through a relay: three untimed messages, a pause, the timed one."""
+def relay_episode(bench: Bench, prefix: str, t0: int,
+                  approach: int = 0) -> tuple[float, float] | None:
+    """Same pattern through a relay: as many untimed messages, same spacing, the timed one."""
     pub = bench.publisher(f'{prefix}/relay_in')
     echoes = bench.watch_echoes(f'{prefix}/relay_out')
-    for k, vehicle_id in enumerate(('a', 'b', 'a')):
-        pub.publish(bench.state(vehicle_id, t0 + k, 0.0, 0.0, SPEED))
-    bench.spin_for(IDLE_S)
-    stamp = t0 + LAT_DT_NS
+    count = 2 * (approach + 2)
+    for k in range(count - 1):
+        pub.publish(bench.state('ab'[k % 2], t0 + k, 0.0, 0.0, SPEED))
+        if approach:
+            bench.spin_for(episode_wait_s(approach))
+    if not approach:
+        bench.spin_for(IDLE_S)
+    stamp = t0 + LAT_DT_NS * (approach + 1)
     timed = bench.state('b', stamp, 0.0, 0.0, -SPEED)
     sent = time.perf_counter_ns()
     pub.publish(timed)
@@ -452,9 +480,9 @@ def run_all(bench: Bench, executors: list[str], args, work: Path, env,
         if not wait_for_solver(bench, solvers[executor], f'/{executor}', two):
             failures.append(f'solver2_{executor}: never came up')
         targets[(executor, 'relay')] = (
-            lambda t0, p=f'/{executor}': relay_episode(bench, p, t0))
+            lambda t0, p=f'/{executor}': relay_episode(bench, p, t0, args.approach))
         targets[(executor, 'solver')] = (
-            lambda t0, p=f'/{executor}': solver_episode(bench, p, t0))
+            lambda t0, p=f'/{executor}': solver_episode(bench, p, t0, args.approach))
     bench.spin_for(0.5)
     print(f'  latency: {args.episodes} episodes x {len(targets)} paths, interleaved', flush=True)
     for (executor, path), value in latency_interleaved(bench, targets, args.episodes).items():
@@ -563,6 +591,9 @@ def main() -> int:
                              "it afterwards, so that this process's own deserialization "
                              "(~0.3 ms for an ImpactResult here, ~0.05 ms for the relay's "
                              'VehicleState) is not in the latency')
+    parser.add_argument('--approach', type=int, default=0,
+                        help='samples per vehicle streamed before each contact (at 100 Hz '
+                             'each, messages 5 ms apart); 0: the idle episodes (15 ms pause)')
     parser.add_argument('--solver-log-level', default='',
                         help='e.g. warn: the log level of the solvers (their loggers)')
     args = parser.parse_args()
