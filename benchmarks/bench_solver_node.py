@@ -589,8 +589,8 @@ def main() -> int:
     parser.add_argument('--receive', choices=('message', 'raw'), default='message',
                         help='raw: time the arrival of the serialized result and deserialize '
                              "it afterwards, so that this process's own deserialization "
-                             "(~0.3 ms for an ImpactResult here, ~0.05 ms for the relay's "
-                             'VehicleState) is not in the latency')
+                             "(~0.3 ms for an ImpactResult here, ~0.08 ms for the relay's "
+                             'VehicleState, after idling) is not in the latency')
     parser.add_argument('--approach', type=int, default=0,
                         help='samples per vehicle streamed before each contact (at 100 Hz '
                              'each, messages 5 ms apart); 0: the idle episodes (15 ms pause)')
