@@ -83,6 +83,7 @@ class _DetectorOptions(TypedDict, total=False):
     history_s: float
     broad_phase: bool
     grid_cell_m: float
+    lookahead_s: float
 
 
 def analyse_samples(

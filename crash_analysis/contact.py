@@ -43,6 +43,9 @@ _SEPARATION_CHECKS = 4
 # contact. Only efficiency depends on these: every extended step is checked before it is taken.
 _STRETCH_AIM = 1.98
 _SLOPE_MARGIN = 1.02
+# imminent_pairs leaves out pairs closing slower than this (m/s): neighbours creeping in a
+# queue or side by side would otherwise count as imminent for as long as they crawl.
+_LOOKAHEAD_MIN_CLOSING_MPS = 1.0
 
 
 @dataclass(frozen=True)
@@ -252,7 +255,9 @@ class ContactDetector:
     angle under which two sides count as parallel, ``corner_tolerance_m`` distance under which
     a corner touching a corner is corner-on-corner, ``history_s`` longest arrival skew
     between vehicles that is still handled exactly, ``broad_phase`` (False: check all pairs,
-    for benchmarking) and ``grid_cell_m`` the broad-phase grid pitch.
+    for benchmarking), ``grid_cell_m`` the broad-phase grid pitch, and ``lookahead_s``: with
+    it > 0, :attr:`imminent_pairs` holds the pairs of the broad phase that approach to within
+    that time of contact (:func:`approaching_within` on their newest samples).
     """
 
     def __init__(self, footprints: Mapping[str, Footprint] | None = None, *,
@@ -260,7 +265,8 @@ class ContactDetector:
                  impulse_point: str = 'first_contact', crush_depth_m: float = 0.1,
                  max_gap_s: float = 0.5, parallel_tolerance_rad: float = math.radians(1.0),
                  corner_tolerance_m: float = 1e-3, history_s: float = 10.0,
-                 broad_phase: bool = True, grid_cell_m: float = 10.0) -> None:
+                 broad_phase: bool = True, grid_cell_m: float = 10.0,
+                 lookahead_s: float = 0.0) -> None:
         _check_kwarg('separation_margin_m', separation_margin_m, minimum=0.0)
         _check_kwarg('time_tolerance_s', time_tolerance_s, minimum=0.0, strict=True)
         _check_kwarg('crush_depth_m', crush_depth_m, minimum=0.0)
@@ -268,6 +274,7 @@ class ContactDetector:
         _check_kwarg('corner_tolerance_m', corner_tolerance_m, minimum=0.0)
         _check_kwarg('grid_cell_m', grid_cell_m, minimum=0.0, strict=True)
         _check_kwarg('history_s', history_s, minimum=0.0, strict=True)
+        _check_kwarg('lookahead_s', lookahead_s, minimum=0.0)
         _check_kwarg('parallel_tolerance_rad', parallel_tolerance_rad, minimum=0.0)
         if parallel_tolerance_rad >= math.pi / 4.0:
             raise ValueError(f'parallel_tolerance_rad must be < pi/4, '
@@ -292,6 +299,8 @@ class ContactDetector:
         self._tracks: dict[str, _Track] = {}
         self._pairs: dict[tuple[str, str], _Pair] = {}
         self._grid: dict[tuple[int, int], set[str]] = {}
+        self._lookahead_s = float(lookahead_s)
+        self._imminent: set[tuple[str, str]] = set()
         for vehicle_id, footprint in (footprints or {}).items():
             self.set_footprint(vehicle_id, footprint)
 
@@ -354,11 +363,28 @@ class ContactDetector:
         self._update_box(track, appended=not restarted)
 
         events: list[ContactEvent] = []
-        for other in self._candidates(track):
+        candidates = self._candidates(track)
+        for other in candidates:
             events.extend(self._advance_pair(track, other, old_latest, restarted))
+        if self._lookahead_s > 0.0 and (candidates or self._imminent):
+            self._look_ahead(track, candidates)
         self._prune(track)
         events.sort(key=self._event_key)
         return events
+
+    @property
+    def imminent_pairs(self) -> frozenset[tuple[str, str]]:
+        """Pairs (first registered first) within lookahead_s of a contact, not in one."""
+        return frozenset(self._imminent)
+
+    def in_contact(self, vehicle_a: str, vehicle_b: str) -> bool:
+        """Return whether the pair is inside a contact episode (not yet separated)."""
+        track_a, track_b = self._tracks.get(vehicle_a), self._tracks.get(vehicle_b)
+        if track_a is None or track_b is None or track_a is track_b:
+            return False
+        first, second = (track_a, track_b) if track_a.index < track_b.index else (track_b, track_a)
+        pair = self._pairs.get((first.vehicle_id, second.vehicle_id))
+        return pair is not None and pair.in_contact
 
     def forget(self, vehicle_id: str) -> None:
         """Drop a vehicle's history (stale stream); its next sample restarts it."""
@@ -367,6 +393,7 @@ class ContactDetector:
             raise ValueError(f'unknown vehicle {vehicle_id!r}')
         track.clear()
         self._set_cells(track, None)
+        self._imminent = {pair for pair in self._imminent if vehicle_id not in pair}
 
     def reset(self) -> None:
         """Drop all history and episode state; keep the registered footprints."""
@@ -375,7 +402,24 @@ class ContactDetector:
             self._tracks[vehicle_id] = fresh
         self._pairs.clear()
         self._grid.clear()
+        self._imminent.clear()
         self._watermark_ns = -1
+
+    def _look_ahead(self, track: _Track, candidates: list[_Track]) -> None:
+        """Re-assess the imminent pairs of track against its broad-phase candidates."""
+        name = track.vehicle_id
+        imminent = {pair for pair in self._imminent if name not in pair}
+        sample = track.samples[-1]
+        for other in candidates:
+            first, second = (track, other) if track.index < other.index else (other, track)
+            key = (first.vehicle_id, second.vehicle_id)
+            pair = self._pairs.get(key)
+            if (not (pair is not None and pair.in_contact)
+                    and approaching_within(sample, track.radius_m, other.samples[-1],
+                                           other.radius_m, self._lookahead_s,
+                                           min_closing_mps=_LOOKAHEAD_MIN_CLOSING_MPS)):
+                imminent.add(key)
+        self._imminent = imminent
 
     # ----------------------------------------------------------------------------- broad phase
 
@@ -401,6 +445,13 @@ class ContactDetector:
             y0, y1 = min(y0, by0), max(y1, by1)
         track.box = (x0, x1, y0, y1)
         if self._broad_phase:
+            if self._lookahead_s > 0.0:
+                # Cells also cover where the newest sample's velocity takes the box within
+                # lookahead_s, so that pairs about to meet are candidates for _look_ahead.
+                vx, vy = track.samples[-1].velocity_mps
+                dx, dy = vx * self._lookahead_s, vy * self._lookahead_s
+                x0, x1 = x0 + min(dx, 0.0), x1 + max(dx, 0.0)
+                y0, y1 = y0 + min(dy, 0.0), y1 + max(dy, 0.0)
             cell = self._cell_m
             self._set_cells(track, (math.floor(x0 / cell), math.floor(x1 / cell),
                                     math.floor(y0 / cell), math.floor(y1 / cell)))
@@ -935,6 +986,32 @@ def _check_kwarg(name: str, value: Any, *, minimum: float, strict: bool = False)
     if not _finite(value) or value < minimum or (strict and value == minimum):
         relation = '>' if strict else '>='
         raise ValueError(f'{name} must be finite and {relation} {minimum:g}, got {value!r}')
+
+
+def approaching_within(sample_1: StateSample, radius_1_m: float, sample_2: StateSample,
+                       radius_2_m: float, horizon_s: float, *,
+                       min_closing_mps: float = 0.0) -> bool:
+    """Return whether two vehicles' circumscribed circles approach and meet within horizon_s.
+
+    At the samples' CG velocities; True at once if the circles already overlap while the CGs
+    approach. The CGs must close faster than min_closing_mps along the line between them. A
+    cheap look-ahead, no contact test: the circles bound the footprints, so False means no
+    contact within horizon_s unless a velocity changes (or the closing speed is below
+    min_closing_mps).
+    """
+    dx = sample_2.position_m[0] - sample_1.position_m[0]
+    dy = sample_2.position_m[1] - sample_1.position_m[1]
+    # -(d . dv): positive while the distance between the CGs shrinks (times that distance).
+    closing = -(dx * (sample_2.velocity_mps[0] - sample_1.velocity_mps[0])
+                + dy * (sample_2.velocity_mps[1] - sample_1.velocity_mps[1]))
+    if not closing > 0.0:
+        return False
+    distance = math.hypot(dx, dy)
+    if closing <= min_closing_mps * distance:
+        return False
+    gap = distance - radius_1_m - radius_2_m
+    # The closing speed along the line of the CGs is closing / distance.
+    return gap <= 0.0 or gap * distance <= horizon_s * closing
 
 
 def detect_contacts(samples: Iterable[StateSample], footprints: Mapping[str, Footprint],
