@@ -47,8 +47,12 @@ STAGE_NAMES = {('enter', 'detect0'): 'callback entry -> detect (decode, convert,
                ('publish0', 'published'): 'publish'}
 
 
-def _timed(marks: dict[str, list[int]], before: str, after: str, function):
+def _timed(marks: dict[str, list[int]], before: str, after: str, function,
+           in_callback: list[bool] | None = None):
+    """Wrap function in two marks; with in_callback, only while in_callback[0] is true."""
     def wrapper(*args, **kwargs):
+        if in_callback is not None and not in_callback[0]:
+            return function(*args, **kwargs)
         marks[before].append(time.perf_counter_ns())
         result = function(*args, **kwargs)
         marks[after].append(time.perf_counter_ns())
@@ -64,11 +68,17 @@ def mark_solver_stages(marks: dict[str, list[int]]) -> None:
     from crash_analysis import solver_node
 
     on_state = solver_node.SolverNode._on_state
+    # The warm-up's provisional solves (a timer) call the same functions: not marked.
+    in_callback = [False]
 
     def marked_on_state(self, msg, vehicle_id):
         entered = time.perf_counter_ns()
         impacts = self._impacts
-        on_state(self, msg, vehicle_id)
+        in_callback[0] = True
+        try:
+            on_state(self, msg, vehicle_id)
+        finally:
+            in_callback[0] = False
         if self._impacts != impacts:
             marks['enter'].append(entered)
 
@@ -84,9 +94,10 @@ def mark_solver_stages(marks: dict[str, list[int]]) -> None:
         return events
 
     solver_node.ContactDetector.add_sample = marked_add_sample
-    solver_node.solve_contact = _timed(marks, 'solve0', 'solve1', solver_node.solve_contact)
+    solver_node.solve_contact = _timed(marks, 'solve0', 'solve1', solver_node.solve_contact,
+                                       in_callback)
     solver_node.impact_msg_from_solved = _timed(marks, 'build0', 'build1',
-                                                solver_node.impact_msg_from_solved)
+                                                solver_node.impact_msg_from_solved, in_callback)
     init = solver_node.SolverNode.__init__
 
     def marked_init(self, *args, **kwargs):
