@@ -18,6 +18,7 @@ solver:
     stale_timeout: 0.5             # read-only; s of input time
     diagnostics_period: 1.0        # s, wall clock
     impacts_topic: /crash_analysis/impacts   # read-only
+    warm_up_horizon: 0.1           # read-only; s of input time, 0 = off
     executor: events               # read-only; events | single (rclpy executor)
     rerun: ''                      # read-only; '' off, spawn, a viewer URL, or a path ending in .rrd
     vehicles:

@@ -99,6 +99,13 @@ NODE_PARAMETERS = (
                   description='period (s, wall clock) of /diagnostics'),
     ParameterSpec(name='impacts_topic', default='/crash_analysis/impacts', read_only=True,
                   description='topic of the ImpactResult messages'),
+    ParameterSpec(name='warm_up_horizon', default=0.1, minimum=0.0, maximum=60.0,
+                  read_only=True,
+                  description='while two vehicles approach to within this (s) of contact at '
+                              'their current velocities, solve, build and serialize a '
+                              'provisional impact of theirs every millisecond of wall time, '
+                              'results discarded, so that the real contact finds that code in '
+                              'the CPU caches; 0 = off'),
     ParameterSpec(name='executor', default='events', choices=EXECUTORS, read_only=True,
                   description='rclpy executor of the solver executable: events (the '
                               'EventsExecutor, about 3x less CPU per message) or single'),
@@ -156,6 +163,7 @@ def detector_options_from(values: Mapping[str, Any]) -> dict[str, Any]:
         'impulse_point': values['impulse_point'],
         'crush_depth_m': float(values['crush_depth']),
         'max_gap_s': float(values['stale_timeout']),
+        'lookahead_s': float(values['warm_up_horizon']),
     }
 
 

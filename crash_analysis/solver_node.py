@@ -76,6 +76,8 @@ NS_PER_S = 1_000_000_000
 STOP_POLL_S = 0.1              # the spin loop looks at the stop flag this often
 DEFER_REPORT_S = 0.02          # an impact's log line and live view, after its result
 LOG_THROTTLE_S = 5.0
+WARM_UP_PERIOD_S = 0.001       # wall time between provisional solves (warm_up_horizon)
+WARM_UP_LINGER_S = 0.1         # they stop this long (wall time) after the last input sample
 RCLError = _rclpy.RCLError
 # 1 s of samples at 1 kHz: a burst never overflows the queue unseen (drops there are not
 # counted by the node).
@@ -106,6 +108,7 @@ class VehicleInput:
     input_type: str
     properties: VehicleProperties | None = None
     last_stamp_ns: int | None = None
+    last_sample: StateSample | None = None
     received: int = 0
     accepted: int = 0
     stale: bool = False
@@ -186,6 +189,18 @@ class SolverNode(Node):
         self._report_timer = self.create_timer(
             DEFER_REPORT_S, self._report_impacts, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._report_timer.cancel()
+        # Warm-up: the contact path runs once per contact, so after a few milliseconds of
+        # idling its code and data are out of the CPU caches and it takes 3-5x its hot time.
+        # While the detector sees a contact coming (ContactDetector.imminent_pairs, within
+        # warm_up_horizon), a provisional solve every WARM_UP_PERIOD_S keeps it in
+        # (bench_solver_ab.py; README, Known gaps).
+        self._warm_up_on = self._values['warm_up_horizon'] > 0.0
+        self._warm_up_input_s = -math.inf
+        self._warm_up_msg = ImpactResultMsg()
+        self._warm_up_ticks = 0
+        self._warm_up_timer = self.create_timer(
+            WARM_UP_PERIOD_S, self._warm_up, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._warm_up_timer.cancel()
         self._live_view = self._open_live_view(self._values['rerun'])
         self.get_logger().info(
             f'solving {self._settings.model} impacts of {", ".join(self._inputs)} '
@@ -370,6 +385,11 @@ class SolverNode(Node):
             return
         for event in events:
             self._on_contact(event, started)
+        entry.last_sample = sample
+        if self._warm_up_on and self._detector.imminent_pairs:
+            self._warm_up_input_s = time.monotonic()
+            if self._warm_up_timer.is_canceled():
+                self._warm_up_timer.reset()
         if self._live_view is not None:
             self._live_view.log_state(
                 sample.vehicle_id, sample.stamp_ns, *sample.position_m, sample.yaw_rad,
@@ -426,6 +446,50 @@ class SolverNode(Node):
                                     f'not published: {error}')
             return
         self._publish_impact(solved, time.perf_counter() - started_s)
+
+    # -- warm-up ----------------------------------------------------------------------------
+
+    def _warm_up(self) -> None:
+        """Solve, build and serialize a provisional impact of one imminent pair; discard it."""
+        try:
+            self._warm_up_once()
+        except Exception as error:  # an optimisation must never take the node down
+            self._warm_up_timer.cancel()
+            self._warm_up_on = False
+            self.get_logger().error(f'warm-up failed and is off from now on: {error!r}')
+
+    def _warm_up_once(self) -> None:
+        pairs = self._detector.imminent_pairs
+        if not pairs or time.monotonic() - self._warm_up_input_s > WARM_UP_LINGER_S:
+            self._warm_up_timer.cancel()
+            return
+        pair = min(pairs)
+        entries = (self._inputs[pair[0]], self._inputs[pair[1]])
+        states = (entries[0].last_sample, entries[1].last_sample)
+        if None in states or entries[0].properties is None or entries[1].properties is None:
+            return
+        properties = {e.vehicle_id: e.properties for e in entries}
+        (x1, y1), (x2, y2) = states[0].position_m, states[1].position_m
+        distance = math.hypot(x2 - x1, y2 - y1)
+        if distance == 0.0:
+            return
+        point = (0.5 * (x1 + x2), 0.5 * (y1 + y2))
+        event = ContactEvent(
+            kind='impact', vehicle_ids=pair,
+            stamp_ns=max(states[0].stamp_ns, states[1].stamp_ns), states=states,
+            point_m=point, normal=((x2 - x1) / distance, (y2 - y1) / distance),
+            feature='provisional', lever_arms_m=((point[0] - x1, point[1] - y1),
+                                                 (point[0] - x2, point[1] - y2)),
+            episode=0, first_contact_point_m=point)
+        try:
+            solved = solve_contact(event, properties, self._settings)
+        except (ValueError, RuntimeError):
+            return   # e.g. not approaching at the provisional point: nothing to warm
+        fixed = (entries[0].properties.fixed, entries[1].properties.fixed)
+        self._serialize_impact(impact_msg_from_solved(
+            solved, frame_id=self._world_frame, impact_index=self._impacts, solve_time_s=0.0,
+            fixed=fixed, into=self._warm_up_msg))
+        self._warm_up_ticks += 1
 
     def _publish_impact(self, solved: SolvedImpact, solve_time_s: float) -> None:
         fixed = tuple(self._inputs[v].properties.fixed for v in solved.event.vehicle_ids)
@@ -512,6 +576,7 @@ class SolverNode(Node):
             'initial_overlaps': self._initial_overlaps, 'model': self._settings.model,
             'solve_time_last_s': f'{times[-1]:.6f}' if times else 'nan',
             'solve_time_max_s': f'{max(times):.6f}' if times else 'nan',
+            'warm_up_solves': self._warm_up_ticks,
         }.items()]
         array.status.append(summary)
         self._diagnostics_pub.publish(array)

@@ -124,9 +124,12 @@ class Harness:
         return msg
 
     def diagnostic_values(self, vehicle_id):
+        return self.status_values(f'solver: vehicle {vehicle_id}')
+
+    def status_values(self, name):
         for array in reversed(self.diagnostics):
             for status in array.status:
-                if status.name == f'solver: vehicle {vehicle_id}':
+                if status.name == name:
                     return {kv.key: kv.value for kv in status.values}
         return {}
 
@@ -354,6 +357,16 @@ def test_the_node_composes_in_process_and_takes_properties_from_the_topic():
             h.head_on(('a', 'b'), START_NS)
             assert graph.spin_until(lambda: _impacts_of(h, ('a', 'b')), 10.0)
             _assert_head_on_result(_impacts_of(h, ('a', 'b'))[0], ('a', 'b'))
+            # The warm-up solved provisional impacts while the contact was imminent (the
+            # default warm_up_horizon), published none of them, and stopped after it.
+            assert graph.spin_until(
+                lambda: h.status_values('solver: impacts').get('impacts') == '1', 10.0)
+            graph.spin_for(0.3)
+            warm_ups = h.status_values('solver: impacts')['warm_up_solves']
+            assert int(warm_ups) > 0
+            graph.spin_for(0.3)
+            assert h.status_values('solver: impacts')['warm_up_solves'] == warm_ups
+            assert len(_impacts_of(h, ('a', 'b'))) == 1
         finally:
             graph.executor.remove_node(solver)
             solver.destroy_node()
