@@ -988,6 +988,21 @@ def _check_kwarg(name: str, value: Any, *, minimum: float, strict: bool = False)
         raise ValueError(f'{name} must be finite and {relation} {minimum:g}, got {value!r}')
 
 
+def given_impact(states: tuple[StateSample, StateSample], point_m: tuple[float, float],
+                 normal: tuple[float, float], *, feature: str, stamp_ns: int) -> ContactEvent:
+    """Return the impact event of a contact plane given from outside the detector.
+
+    For a plane that was not detected (a service request, a provisional solve): the lever
+    arms run from each CG to point_m, the first-contact point is point_m, episode 0.
+    """
+    (x1, y1), (x2, y2) = states[0].position_m, states[1].position_m
+    return ContactEvent(
+        kind='impact', vehicle_ids=(states[0].vehicle_id, states[1].vehicle_id),
+        stamp_ns=stamp_ns, states=states, point_m=point_m, normal=normal, feature=feature,
+        lever_arms_m=((point_m[0] - x1, point_m[1] - y1), (point_m[0] - x2, point_m[1] - y2)),
+        episode=0, first_contact_point_m=point_m)
+
+
 def approaching_within(sample_1: StateSample, radius_1_m: float, sample_2: StateSample,
                        radius_2_m: float, horizon_s: float, *,
                        min_closing_mps: float = 0.0) -> bool:

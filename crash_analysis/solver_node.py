@@ -49,7 +49,7 @@ from rclpy.task import Future
 
 from crash_analysis.analysis import solve_contact, SolvedImpact, swapped
 from crash_analysis.cdr import compile_flat_deserializer, compile_serializer
-from crash_analysis.contact import ContactDetector, ContactEvent, StateSample
+from crash_analysis.contact import ContactDetector, ContactEvent, given_impact, StateSample
 from crash_analysis.mechanics import BodyState, ContactPlane, ImpactSettings, solve_impact
 from crash_analysis.message_conversion import (
     fill_state_msg,
@@ -473,14 +473,10 @@ class SolverNode(Node):
         distance = math.hypot(x2 - x1, y2 - y1)
         if distance == 0.0:
             return
-        point = (0.5 * (x1 + x2), 0.5 * (y1 + y2))
-        event = ContactEvent(
-            kind='impact', vehicle_ids=pair,
-            stamp_ns=max(states[0].stamp_ns, states[1].stamp_ns), states=states,
-            point_m=point, normal=((x2 - x1) / distance, (y2 - y1) / distance),
-            feature='provisional', lever_arms_m=((point[0] - x1, point[1] - y1),
-                                                 (point[0] - x2, point[1] - y2)),
-            episode=0, first_contact_point_m=point)
+        event = given_impact(
+            states, (0.5 * (x1 + x2), 0.5 * (y1 + y2)),
+            ((x2 - x1) / distance, (y2 - y1) / distance), feature='provisional',
+            stamp_ns=max(states[0].stamp_ns, states[1].stamp_ns))
         try:
             solved = solve_contact(event, properties, self._settings)
         except (ValueError, RuntimeError):
@@ -663,12 +659,8 @@ def solve_request(request: SolveImpact.Request, settings: ImpactSettings) -> Sol
     normal = (request.contact_normal.x, request.contact_normal.y)
     plane = ContactPlane(point_m=point, normal=normal)
     result = solve_impact(bodies[0], bodies[1], plane, settings)
-    lever_arms = tuple((point[0] - s.position_m[0], point[1] - s.position_m[1]) for s in samples)
-    stamp_ns = stamp_ns_from_msg(request.vehicle_1.header.stamp)
-    event = ContactEvent(
-        kind='impact', vehicle_ids=(samples[0].vehicle_id, samples[1].vehicle_id),
-        stamp_ns=stamp_ns, states=(samples[0], samples[1]), point_m=point, normal=normal,
-        feature='given', lever_arms_m=lever_arms, episode=0, first_contact_point_m=point)
+    event = given_impact((samples[0], samples[1]), point, normal, feature='given',
+                         stamp_ns=stamp_ns_from_msg(request.vehicle_1.header.stamp))
     return SolvedImpact(event=event, settings=settings, result=result)
 
 
