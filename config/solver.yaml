@@ -41,6 +41,15 @@
         cg_to_front: 2.33          # read-only; m, .nan = length / 2
         cg_to_left: .nan           # read-only; m, .nan = width / 2
         fixed: false
+        # Chassis of the tyre run-out (manufacturer data, scenarios/paper_crash.yaml); .nan = the
+        # run-out model's passenger-car default.
+        wheelbase: 2.944           # m, front to rear axle
+        cg_to_front_axle: 1.384    # m, CG behind the front axle (an estimate)
+        track: 1.629               # m, front track
+        cg_height: 0.558           # m, the paper's (laden); 0 = no load transfer
+        tyre_cornering_stiffness: .nan  # N/rad per tyre
+        wheel_brake: [0.0, 0.0, 0.0, 0.0]  # 1, FL FR RL RR after the impact: 0 rolling .. 1 locked
+        steer: 0.0                 # rad, front wheels after the impact
       mazda:
         input: state
         topic: ''
@@ -51,6 +60,13 @@
         cg_to_front: 2.05
         cg_to_left: .nan
         fixed: false
+        wheelbase: 2.675
+        cg_to_front_axle: 1.124
+        track: 1.540
+        cg_height: 0.573
+        tyre_cornering_stiffness: .nan
+        wheel_brake: [0.0, 0.0, 0.0, 0.0]
+        steer: 0.0
     # Read at start: history, depth, reliability, durability of a topic's publisher or
     # subscription. This block restates the built-in QoS (removing it changes nothing); its key
     # is the topic name, so it applies to nothing once impacts_topic is changed.

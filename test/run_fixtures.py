@@ -347,6 +347,23 @@ def impact_dict(run: RunData, imp: ImpactMarker) -> dict:
     }
 
 
+def chassis_dict(track: VehicleTrack) -> dict:
+    """Return the chassis fields of a track's VehicleProperties message (None as NaN)."""
+
+    def nan_if_none(value):
+        return math.nan if value is None else float(value)
+
+    return {
+        'wheelbase': nan_if_none(track.wheelbase_m),
+        'cg_to_front_axle': nan_if_none(track.cg_to_front_axle_m),
+        'track': nan_if_none(track.track_m),
+        'cg_height': nan_if_none(track.cg_height_m),
+        'tyre_cornering_stiffness': nan_if_none(track.tyre_cornering_stiffness_n_per_rad),
+        'wheel_brake': [float(fraction) for fraction in track.wheels],
+        'steer': float(track.steer_rad),
+    }
+
+
 def write_run_mcap(
     run: RunData, path: Path, *, metadata: dict | None = None, **bag_options
 ) -> Path:
@@ -381,6 +398,7 @@ def write_run_mcap(
                 'width': track.width_m,
                 'cg_to_front': math.nan if track.cg_to_front_m is None else track.cg_to_front_m,
                 'cg_to_left': math.nan if track.cg_to_left_m is None else track.cg_to_left_m,
+                **chassis_dict(track),
             }
             bag.write(
                 f'/vehicles/{track.vehicle_id}/properties',
@@ -470,6 +488,7 @@ def write_run_with_topics(
                 'width': track.width_m,
                 'cg_to_front': math.nan if track.cg_to_front_m is None else track.cg_to_front_m,
                 'cg_to_left': math.nan if track.cg_to_left_m is None else track.cg_to_left_m,
+                **chassis_dict(track),
             }
             bag.write(
                 props_topic,

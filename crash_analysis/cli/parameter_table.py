@@ -35,7 +35,7 @@ def _ros_type(default: Any) -> str:
     if isinstance(default, float):
         return 'double'
     if isinstance(default, list):
-        return 'string[]'
+        return 'double[]' if default and all(isinstance(v, float) for v in default) else 'string[]'
     return 'string'
 
 

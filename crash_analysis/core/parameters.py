@@ -12,7 +12,7 @@ import re
 from typing import Any
 
 from crash_analysis.core.impact import ImpactSettings, MODELS
-from crash_analysis.core.vehicle import VehicleProperties
+from crash_analysis.core.vehicle import VehicleProperties, WHEEL_NAMES
 
 
 IMPULSE_POINTS = ('first_contact', 'crush_centroid')
@@ -25,7 +25,8 @@ class ParameterSpec:
     """One ROS parameter: default, description with unit, and the values it accepts.
 
     ``read_only``: the node reads it at start only (the detector, the input checks and the
-    subscriptions are built from it) and refuses to change it while running.
+    subscriptions are built from it) and refuses to change it while running. A default that
+    is a list of floats makes a number array of that many items, each in the range.
     """
 
     name: str
@@ -36,8 +37,38 @@ class ParameterSpec:
     minimum: float | None = None
     maximum: float | None = None
 
+    @property
+    def is_number_array(self) -> bool:
+        """Return whether the parameter is an array of doubles (its default a list of floats)."""
+        default = self.default
+        return (
+            isinstance(default, list)
+            and bool(default)
+            and all(isinstance(v, float) for v in default)
+        )
+
+    def value_of(self, value: Any) -> Any:
+        """Return a ROS parameter value as the spec's type holds it: integers as floats.
+
+        A parameters file may spell a double as an integer (``2``, ``[0, 0, 1, 1]``); rclpy
+        gives number arrays as ``array.array``. Anything else is returned as it is.
+        """
+        if (
+            isinstance(self.default, float)
+            and isinstance(value, int)
+            and not isinstance(value, bool)
+        ):
+            return float(value)
+        if self.is_number_array and isinstance(value, Sequence) and not isinstance(value, str):
+            if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                return [float(v) for v in value]
+        return value
+
     def check(self, value: Any) -> None:
         """Raise ValueError naming the parameter when value is not acceptable."""
+        if self.is_number_array:
+            self._check_number_array(value)
+            return
         if isinstance(self.default, bool):
             if not isinstance(value, bool):
                 raise ValueError(f'parameter {self.name} must be a bool, got {value!r}')
@@ -69,6 +100,24 @@ class ParameterSpec:
             if len(set(value)) != len(value) or any(not v for v in value):
                 raise ValueError(
                     f'parameter {self.name} must hold unique non-empty names, got {list(value)!r}'
+                )
+
+    def _check_number_array(self, value: Any) -> None:
+        size = len(self.default)
+        if not (
+            isinstance(value, (list, tuple))
+            and len(value) == size
+            and all(isinstance(v, float) and math.isfinite(v) for v in value)
+        ):
+            raise ValueError(
+                f'parameter {self.name} must be a list of {size} finite numbers, got {value!r}'
+            )
+        low = -math.inf if self.minimum is None else self.minimum
+        high = math.inf if self.maximum is None else self.maximum
+        for index, item in enumerate(value):
+            if not low <= item <= high:
+                raise ValueError(
+                    f'parameter {self.name}[{index}] must be in [{low:g}, {high:g}], got {item!r}'
                 )
 
 
@@ -324,6 +373,56 @@ VEHICLE_PARAMETERS = (
         default=False,
         description='the vehicle is a fixed barrier (infinite mass and inertia)',
     ),
+    ParameterSpec(
+        name='wheelbase',
+        default=math.nan,
+        minimum=1e-6,
+        description='front to rear axle (m), in (0, length]; NaN = the run-out model default',
+    ),
+    ParameterSpec(
+        name='cg_to_front_axle',
+        default=math.nan,
+        minimum=1e-6,
+        description='CG behind the front axle along body x (m), in (0, wheelbase); '
+        'NaN = the run-out model default',
+    ),
+    ParameterSpec(
+        name='track',
+        default=math.nan,
+        minimum=1e-6,
+        description='between the left and right wheel centres (m), in (0, width]; '
+        'NaN = the run-out model default',
+    ),
+    ParameterSpec(
+        name='cg_height',
+        default=math.nan,
+        minimum=0.0,
+        description='CG above the road (m), >= 0, 0 = no load transfer; '
+        'NaN = the run-out model default',
+    ),
+    ParameterSpec(
+        name='tyre_cornering_stiffness',
+        default=math.nan,
+        minimum=1e-6,
+        description='cornering stiffness per tyre (N/rad) > 0; NaN = the run-out model default',
+    ),
+    ParameterSpec(
+        name='wheel_brake',
+        default=[0.0] * len(WHEEL_NAMES),
+        minimum=0.0,
+        maximum=1.0,
+        description='brake fraction (1) of each wheel after the impact, front left, front '
+        'right, rear left, rear right: 0 rolling, 1 locked, between braked (the '
+        'longitudinal slip ratio)',
+    ),
+    ParameterSpec(
+        name='steer',
+        default=0.0,
+        minimum=-math.pi / 2,
+        maximum=math.pi / 2,
+        description="front wheels' steer angle after the impact (rad), counter-clockwise "
+        'positive, |steer| < pi/2',
+    ),
 )
 
 
@@ -382,6 +481,12 @@ def vehicle_properties_from(
     def optional(name: str) -> float | None:
         return None if math.isnan(values[name]) else float(values[name])
 
+    wheel_brake = [float(fraction) for fraction in values['wheel_brake']]
+    if len(wheel_brake) != len(WHEEL_NAMES):
+        raise ValueError(
+            f'vehicle {vehicle_id!r}: wheel_brake must list {len(WHEEL_NAMES)} wheels '
+            f'({", ".join(WHEEL_NAMES)}), got {wheel_brake!r}'
+        )
     return VehicleProperties(
         vehicle_id=vehicle_id,
         mass_kg=math.inf if fixed else float(values['mass']),
@@ -391,6 +496,13 @@ def vehicle_properties_from(
         cg_to_front_m=optional('cg_to_front'),
         cg_to_left_m=optional('cg_to_left'),
         fixed=fixed,
+        wheelbase_m=optional('wheelbase'),
+        cg_to_front_axle_m=optional('cg_to_front_axle'),
+        track_m=optional('track'),
+        cg_height_m=optional('cg_height'),
+        tyre_cornering_stiffness_n_per_rad=optional('tyre_cornering_stiffness'),
+        wheels=(wheel_brake[0], wheel_brake[1], wheel_brake[2], wheel_brake[3]),
+        steer_rad=float(values['steer']),
     )
 
 

@@ -53,7 +53,8 @@ def descriptor_from_spec(spec: ParameterSpec) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(
         description=spec.description,
         read_only=spec.read_only,
-        dynamic_typing=isinstance(spec.default, float),
+        # Dynamic: a parameters file may spell a double (or a double array) with integers.
+        dynamic_typing=isinstance(spec.default, float) or spec.is_number_array,
     )
     if spec.choices:
         descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
@@ -67,7 +68,9 @@ def descriptor_from_spec(spec: ParameterSpec) -> ParameterDescriptor:
         descriptor.floating_point_range = [
             FloatingPointRange(from_value=spec.minimum, to_value=maximum, step=0.0)
         ]
-    if isinstance(spec.default, list):
+    if spec.is_number_array:
+        descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+    elif isinstance(spec.default, list):
         descriptor.type = ParameterType.PARAMETER_STRING_ARRAY
     return descriptor
 
@@ -101,8 +104,7 @@ def _declare(
             value = node.declare_parameter(name, spec.default, descriptor_from_spec(spec)).value
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             raise ParameterError(str(error)) from error
-        if isinstance(spec.default, float) and isinstance(value, int):
-            value = float(value)
+        value = spec.value_of(value)
         try:
             spec.check(value)
         except ValueError as error:
@@ -123,9 +125,7 @@ def with_changes(current: SolverParameters, parameters: Sequence[Parameter]) -> 
         spec = current.specs.get(parameter.name)
         if spec is None:
             continue
-        value = parameter.value
-        if isinstance(spec.default, float) and isinstance(value, int):
-            value = float(value)
+        value = spec.value_of(parameter.value)
         spec.check(value)
         if parameter.name.startswith('vehicles.'):
             vehicle_values[parameter.name.split('.')[1]][spec.name] = value

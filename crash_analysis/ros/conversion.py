@@ -1,7 +1,7 @@
 """Conversions between ROS 2 messages and the core's values (the only place that knows both)."""
 
 import math
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from builtin_interfaces.msg import Time
 from crash_analysis_msgs.msg import ImpactResult as ImpactResultMsg
@@ -162,8 +162,46 @@ def _optional(value: float) -> float | None:
     return None if math.isnan(value) else value
 
 
+def _nan_if_none(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+# VehicleProperties' optional chassis fields: core field, message field, whether it must be > 0.
+_CHASSIS_FIELDS = (
+    ('wheelbase_m', 'wheelbase', True),
+    ('cg_to_front_axle_m', 'cg_to_front_axle', True),
+    ('track_m', 'track', True),
+    ('cg_height_m', 'cg_height', False),
+    ('tyre_cornering_stiffness_n_per_rad', 'tyre_cornering_stiffness', True),
+)
+
+
+def chassis_from_msg(msg: Any) -> dict[str, Any]:
+    """Return the chassis keyword arguments of core VehicleProperties from a properties message.
+
+    A NaN is None, the run-out model's default; so is a 0 in a field that must be > 0 (what an
+    unset field holds). ``msg`` may be a decoded recording of an older definition: a field it
+    lacks is left out, to the core's default.
+    """
+    chassis: dict[str, Any] = {}
+    for field, name, positive in _CHASSIS_FIELDS:
+        if hasattr(msg, name):
+            value = float(getattr(msg, name))
+            unset = math.isnan(value) or (positive and value == 0.0)
+            chassis[field] = None if unset else value
+    if hasattr(msg, 'wheel_brake'):
+        chassis['wheels'] = tuple(float(fraction) for fraction in msg.wheel_brake)
+    if hasattr(msg, 'steer'):
+        chassis['steer_rad'] = float(msg.steer)
+    return chassis
+
+
 def properties_from_msg(msg: VehiclePropertiesMsg, *, fixed: bool = False) -> VehicleProperties:
-    """Return the core properties of a VehicleProperties message (NaN offsets = centred)."""
+    """Return the core properties of a VehicleProperties message.
+
+    NaN offsets centre the CG; the chassis as `chassis_from_msg` reads it. Raises ValueError
+    naming a value that is not physical.
+    """
     return VehicleProperties(
         vehicle_id=msg.vehicle_id,
         mass_kg=msg.mass,
@@ -173,19 +211,27 @@ def properties_from_msg(msg: VehiclePropertiesMsg, *, fixed: bool = False) -> Ve
         cg_to_front_m=_optional(msg.cg_to_front),
         cg_to_left_m=_optional(msg.cg_to_left),
         fixed=fixed,
+        **chassis_from_msg(msg),
     )
 
 
 def properties_msg_from_properties(properties: VehicleProperties) -> VehiclePropertiesMsg:
-    """Return the VehicleProperties message of core properties."""
+    """Return the VehicleProperties message of core properties (None as NaN)."""
     return VehiclePropertiesMsg(
         vehicle_id=properties.vehicle_id,
         mass=float(properties.mass_kg),
         yaw_inertia=float(properties.yaw_inertia_kg_m2),
         length=float(properties.length_m),
         width=float(properties.width_m),
-        cg_to_front=math.nan if properties.cg_to_front_m is None else properties.cg_to_front_m,
-        cg_to_left=math.nan if properties.cg_to_left_m is None else properties.cg_to_left_m,
+        cg_to_front=_nan_if_none(properties.cg_to_front_m),
+        cg_to_left=_nan_if_none(properties.cg_to_left_m),
+        wheelbase=_nan_if_none(properties.wheelbase_m),
+        cg_to_front_axle=_nan_if_none(properties.cg_to_front_axle_m),
+        track=_nan_if_none(properties.track_m),
+        cg_height=_nan_if_none(properties.cg_height_m),
+        tyre_cornering_stiffness=_nan_if_none(properties.tyre_cornering_stiffness_n_per_rad),
+        wheel_brake=[float(fraction) for fraction in properties.wheels],
+        steer=float(properties.steer_rad),
     )
 
 

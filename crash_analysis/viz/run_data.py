@@ -4,6 +4,9 @@
 decoder, `crash_analysis.ros.cdr`. The topics are those the run was recorded with: the solver's
 parameter record (`vehicles.<id>.topic`, `vehicles.<id>.input`) and the channels' message types
 (VehicleState, nav_msgs/Odometry, VehicleProperties, ImpactResult), not the default names.
+VehicleProperties messages are decoded by the layout their recorded schema declares, so a run
+recorded before the chassis fields were appended still reads (those fields then take their
+defaults).
 """
 
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -20,13 +23,15 @@ from typing import Any
 from crash_analysis_msgs.msg import ImpactResult, VehicleProperties, VehicleState
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Schema
 from nav_msgs.msg import Odometry
 import numpy as np
 import zstandard
 
 from crash_analysis.bag.errors import RecordingError, RECOVER_COMMAND
 from crash_analysis.bag.reader import recording_info
-from crash_analysis.bag.writer import PARAMETERS_METADATA_NAME
+from crash_analysis.bag.schemas import DEFINITION_DELIMITER
+from crash_analysis.bag.writer import PARAMETERS_METADATA_NAME, SCHEMA_ENCODING
 from crash_analysis.core.contact import Footprint
 from crash_analysis.core.parameters import NODE_PARAMETERS, VEHICLE_PARAMETERS
 from crash_analysis.ros.cdr import (
@@ -34,7 +39,7 @@ from crash_analysis.ros.cdr import (
     compile_flat_deserializer,
     flat_field_names,
 )
-from crash_analysis.ros.conversion import planar_from_odometry_columns
+from crash_analysis.ros.conversion import chassis_from_msg, planar_from_odometry_columns
 from crash_analysis.ros.topics import input_topic, vehicle_topic_kind
 
 
@@ -48,6 +53,15 @@ _NODE_NAMES = frozenset(spec.name for spec in NODE_PARAMETERS)
 _VEHICLE_NAMES = frozenset(spec.name for spec in VEHICLE_PARAMETERS)
 _VEHICLE_KEY = re.compile(r'^(?:.+\.)?vehicles\.(?P<vehicle_id>[^.]+)\.(?P<name>[^.]+)$')
 
+# VehicleTrack's optional chassis values (None = the run-out model's default).
+_CHASSIS_OPTIONAL = (
+    'wheelbase_m',
+    'cg_to_front_axle_m',
+    'track_m',
+    'cg_height_m',
+    'tyre_cornering_stiffness_n_per_rad',
+)
+
 # Footprint used when a run carries no /vehicles/<id>/properties message (a mid-size car).
 DEFAULT_LENGTH_M = 4.8
 DEFAULT_WIDTH_M = 1.8
@@ -58,6 +72,9 @@ class VehicleTrack:
     """The sampled planar state of one vehicle's CG over a run, world frame, REP 103.
 
     Arrays are sorted by `stamp_ns` and hold the pre-impact approach and the run-out to rest.
+    The chassis values are those of the recorded properties message (as in core's
+    VehicleProperties: None = the run-out model's default; `wheels` the brake fraction of the
+    front left, front right, rear left and rear right wheel).
     """
 
     vehicle_id: str
@@ -72,6 +89,13 @@ class VehicleTrack:
     yaw_rate_rad_s: np.ndarray  # (N,) CCW positive
     mass_kg: float = math.nan
     yaw_inertia_kg_m2: float = math.nan
+    wheelbase_m: float | None = None
+    cg_to_front_axle_m: float | None = None
+    track_m: float | None = None
+    cg_height_m: float | None = None
+    tyre_cornering_stiffness_n_per_rad: float | None = None
+    wheels: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    steer_rad: float = 0.0
 
     def __post_init__(self) -> None:
         n = self.stamp_ns.shape[0]
@@ -87,6 +111,22 @@ class VehicleTrack:
                     f'{name} of {self.vehicle_id!r} must be a finite offset or None (centred), '
                     f'got {value}'
                 )
+        for name in _CHASSIS_OPTIONAL:
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(
+                    f"{name} of {self.vehicle_id!r} must be finite or None (the run-out model's "
+                    f'default), got {value}'
+                )
+        if len(self.wheels) != 4 or not all(0.0 <= w <= 1.0 for w in self.wheels):
+            raise ValueError(
+                f'wheels of {self.vehicle_id!r} must be 4 brake fractions in [0, 1] (front '
+                f'left, front right, rear left, rear right), got {self.wheels!r}'
+            )
+        if not math.isfinite(self.steer_rad):
+            raise ValueError(
+                f'steer_rad of {self.vehicle_id!r} must be finite, got {self.steer_rad}'
+            )
         if not (self.length_m > 0 and self.width_m > 0):
             raise ValueError(
                 f'footprint of {self.vehicle_id!r} must be positive, got '
@@ -356,6 +396,8 @@ def _track_from_states(
         value = prop(name, math.nan)  # NaN in the message = centred: None in the track
         return None if math.isnan(value) else value
 
+    # A run recorded before the chassis fields were added has none: the defaults then.
+    chassis = chassis_from_msg(props) if props is not None else {}
     return VehicleTrack(
         vehicle_id=vehicle_id,
         length_m=prop('length', DEFAULT_LENGTH_M),
@@ -369,6 +411,45 @@ def _track_from_states(
         yaw_rate_rad_s=s['yaw_rate'],
         mass_kg=prop('mass', math.nan),
         yaw_inertia_kg_m2=prop('yaw_inertia', math.nan),
+        **chassis,
+    )
+
+
+def _definition_field_names(definition: str) -> list[str]:
+    """Return the field names of a ros2msg definition's own message (not its dependencies)."""
+    names = []
+    for line in definition.split(DEFINITION_DELIMITER, 1)[0].splitlines():
+        words = line.split('#', 1)[0].split()
+        if len(words) >= 2 and '=' not in line.split('#', 1)[0]:  # 'type NAME=value': constant
+            names.append(words[1])
+    return names
+
+
+def _properties_decoder(schema: Schema | None, topic: str) -> Callable[[bytes], Any]:
+    """Return the decoder of VehicleProperties bytes of a channel, by its recorded layout.
+
+    A schema that declares the current fields, possibly followed by more (a newer definition),
+    is read with the current layout; one that declares only the first of them (an older
+    definition: fields are only ever appended) is read with those. Another layout raises
+    RecordingError naming both; a channel without a ros2msg schema is read as the current one.
+    """
+    current = VehicleProperties.get_fields_and_field_types()
+    if schema is None or schema.encoding != SCHEMA_ENCODING or not schema.data:
+        return compile_deserializer(VehicleProperties)
+    recorded = _definition_field_names(schema.data.decode('utf-8', 'replace'))
+    names = list(current)
+    if recorded[: len(names)] == names:
+        return compile_deserializer(VehicleProperties)
+    if recorded and names[: len(recorded)] == recorded:
+        # A stand-in class that declares the older definition's fields only.
+        older = {name: current[name] for name in recorded}
+        layout = type(
+            'VehicleProperties', (), {'get_fields_and_field_types': staticmethod(lambda: older)}
+        )
+        return compile_deserializer(layout)
+    raise RecordingError(
+        f'{topic}: the recorded VehicleProperties definition has the fields {recorded}; this '
+        f'version reads {names}, and an older or newer definition only lacks or appends fields'
     )
 
 
@@ -410,16 +491,18 @@ def run_from_recording(path: str | os.PathLike[str], *, name: str | None = None)
             others[recorded.topic] = recorded.type_name
     payloads: dict[str, list[bytes]] = {t: [] for t in inputs}
     other_payloads: list[tuple[str, bytes]] = []
+    other_schemas: dict[str, Schema | None] = {}
     try:
         with open(path, 'rb') as stream, _gc_paused():
             reader = make_reader(stream, validate_crcs=True)
-            for _, channel, message in reader.iter_messages(
+            for schema, channel, message in reader.iter_messages(
                 topics=[*inputs, *others], log_time_order=False
             ):
                 if channel.topic in payloads:
                     payloads[channel.topic].append(message.data)
                 else:
                     other_payloads.append((channel.topic, message.data))
+                    other_schemas.setdefault(channel.topic, schema)
     except _UNREADABLE as error:
         raise RecordingError(
             f'{path}: a chunk cannot be read: {error}; recover it with {RECOVER_COMMAND}'
@@ -427,13 +510,18 @@ def run_from_recording(path: str | os.PathLike[str], *, name: str | None = None)
     decoders: dict[str, Callable[[bytes], Any]] = {
         STATE_TYPE: compile_flat_deserializer(VehicleState),
         ODOMETRY_TYPE: compile_flat_deserializer(Odometry),
-        PROPERTIES_TYPE: compile_deserializer(VehicleProperties),
         IMPACT_TYPE: compile_deserializer(ImpactResult),
+    }
+    topic_decoders = {
+        topic: _properties_decoder(other_schemas.get(topic), topic)
+        for topic, type_name in others.items()
+        if type_name == PROPERTIES_TYPE and topic in other_schemas
     }
 
     def decode(topic: str, type_name: str, data: bytes) -> Any:
         try:
-            return decoders[type_name](data)
+            decoder = topic_decoders.get(topic) or decoders[type_name]
+            return decoder(data)
         except ValueError as error:
             raise RecordingError(f'{path}: a message on {topic} cannot be read: {error}') from None
 

@@ -67,6 +67,13 @@ def _impact() -> ImpactResult:
             width=1.78,
             cg_to_front=2.05,
             cg_to_left=math.nan,
+            wheelbase=2.675,
+            cg_to_front_axle=1.124,
+            track=1.54,
+            cg_height=0.573,
+            tyre_cornering_stiffness=math.nan,
+            wheel_brake=[1.0, 0.0, 0.15, math.nan],
+            steer=-0.1,
         ),
         _impact(),
         SolveImpact.Request(
@@ -107,6 +114,8 @@ def _fields(message):
         value = getattr(message, name)
         if hasattr(value, 'get_fields_and_field_types'):
             out += _fields(value)
+        elif hasattr(value, 'tolist'):  # a fixed array (numpy)
+            out.append(tuple(NAN if math.isnan(v) else v for v in value.tolist()))
         elif isinstance(value, float) and math.isnan(value):
             out.append(NAN)
         else:

@@ -1,14 +1,21 @@
-"""Tests of crash_analysis.viz.run_data: tracks and reading recordings (any topics, Odometry)."""
+"""Tests of crash_analysis.viz.run_data: tracks, reading recordings (topics, Odometry, schemas)."""
 
+import dataclasses
 import math
 from pathlib import Path
 
+from mcap_ros2._dynamic import serialize_dynamic
 import numpy as np
 import pytest
 from run_fixtures import (
     AUDI,
+    definition,
+    encoder,
     MAZDA,
+    PROPERTIES_TYPE,
     REPO,
+    state_dict,
+    STATE_TYPE,
     synth_crash_run,
     write_run_mcap,
     write_run_with_topics,
@@ -267,3 +274,160 @@ def test_run_data_imports_neither_rclpy_nor_rerun():
     names = {a.name for n in top if isinstance(n, ast.Import) for a in n.names}
     names |= {n.module for n in top if isinstance(n, ast.ImportFrom)}
     assert not {m for m in names if m and m.split('.')[0] in ('mcap_ros2', 'rerun', 'rclpy')}
+
+
+# VehicleProperties.msg before the chassis fields were appended (the definition of older runs).
+OLD_PROPERTIES_DEFINITION = """\
+# Mass, inertia and footprint of one vehicle; published latched (transient local) on
+# /vehicles/<id>/properties, overriding the parameter file.
+
+string vehicle_id        # configured vehicle id
+float64 mass             # kg, > 0
+float64 yaw_inertia      # kg*m^2, about the vertical axis through the CG, > 0
+float64 length           # m, footprint rectangle along body x, > 0
+float64 width            # m, footprint rectangle along body y, > 0
+float64 cg_to_front      # m, CG to front bumper along body x; NaN = length / 2
+float64 cg_to_left       # m, CG to left side along body y; NaN = width / 2
+"""
+
+CHASSIS = {
+    'audi': dict(
+        wheelbase_m=2.944,
+        cg_to_front_axle_m=1.384,
+        track_m=1.629,
+        cg_height_m=0.558,
+        wheels=(1.0, 0.0, 0.0, 0.0),
+        steer_rad=0.05,
+    ),
+    'mazda': dict(
+        wheelbase_m=2.675,
+        track_m=1.54,
+        cg_height_m=0.0,
+        tyre_cornering_stiffness_n_per_rad=50_000.0,
+        wheels=(0.15, 0.15, 0.15, 0.15),
+    ),
+}
+
+
+def _with_chassis(run: RunData) -> RunData:
+    tracks = tuple(dataclasses.replace(t, **CHASSIS[t.vehicle_id]) for t in run.tracks)
+    return dataclasses.replace(run, tracks=tracks)
+
+
+def _write_with_properties_definition(run: RunData, path: Path, text: str) -> Path:
+    """Write the run's states and properties, the properties with definition `text`."""
+    from crash_analysis.bag.writer import BagWriter
+
+    encode = serialize_dynamic(PROPERTIES_TYPE, text)[PROPERTIES_TYPE]
+    encode_state = encoder(STATE_TYPE)
+    with BagWriter(path, fsync=False) as bag:
+        for track in run.tracks:
+            topic = f'/vehicles/{track.vehicle_id}/properties'
+            bag.add_topic(topic, PROPERTIES_TYPE, definition=text)
+            old = {
+                'vehicle_id': track.vehicle_id,
+                'mass': track.mass_kg,
+                'yaw_inertia': track.yaw_inertia_kg_m2,
+                'length': track.length_m,
+                'width': track.width_m,
+                'cg_to_front': 2.33,
+                'cg_to_left': math.nan,
+            }
+            bag.write(topic, encode(old), log_time_ns=run.start_ns, publish_time_ns=run.start_ns)
+            state_topic = f'/vehicles/{track.vehicle_id}/state'
+            bag.add_topic(state_topic, STATE_TYPE, definition=definition(STATE_TYPE))
+            for i in range(0, track.stamp_ns.shape[0], 10):
+                ns = int(track.stamp_ns[i])
+                x, y = track.position_m[i]
+                vx, vy = track.velocity_mps[i]
+                state = state_dict(
+                    track.vehicle_id, ns, x, y, track.yaw_rad[i], vx, vy, track.yaw_rate_rad_s[i]
+                )
+                bag.write(state_topic, encode_state(state), log_time_ns=ns, publish_time_ns=ns)
+    return path
+
+
+def test_the_chassis_of_the_properties_messages_reaches_the_tracks(tmp_path):
+    run = _with_chassis(synth_crash_run(0.1, rate_hz=20.0))
+    back = run_from_recording(write_run_mcap(run, tmp_path / 'chassis.mcap'))
+    audi, mazda = back.track('audi'), back.track('mazda')
+    assert (audi.wheelbase_m, audi.cg_to_front_axle_m, audi.track_m) == (2.944, 1.384, 1.629)
+    assert audi.cg_height_m == 0.558 and audi.tyre_cornering_stiffness_n_per_rad is None
+    assert audi.wheels == (1.0, 0.0, 0.0, 0.0) and audi.steer_rad == 0.05
+    assert mazda.cg_to_front_axle_m is None and mazda.cg_height_m == 0.0
+    assert mazda.tyre_cornering_stiffness_n_per_rad == 50_000.0
+    assert mazda.wheels == (0.15,) * 4 and mazda.steer_rad == 0.0
+    # ... and the properties resolve builds from a recording.
+    from crash_analysis.cli.resolve import properties_of
+
+    properties = properties_of(back)
+    for vehicle_id, chassis in CHASSIS.items():
+        for field, value in chassis.items():
+            assert getattr(properties[vehicle_id], field) == value, (vehicle_id, field)
+
+
+def test_a_run_recorded_with_the_old_properties_definition_reads_with_default_chassis(tmp_path):
+    run = synth_crash_run(0.1, rate_hz=20.0)
+    path = _write_with_properties_definition(run, tmp_path / 'old.mcap', OLD_PROPERTIES_DEFINITION)
+    back = run_from_recording(path)
+    for track, want in zip(back.tracks, run.tracks, strict=True):
+        assert (track.mass_kg, track.length_m, track.cg_to_front_m) == (
+            want.mass_kg,
+            want.length_m,
+            2.33,
+        )
+        assert track.cg_to_left_m is None
+        assert (track.wheelbase_m, track.cg_to_front_axle_m, track.track_m) == (None,) * 3
+        assert track.cg_height_m is None and track.tyre_cornering_stiffness_n_per_rad is None
+        assert track.wheels == (0.0, 0.0, 0.0, 0.0) and track.steer_rad == 0.0
+    from crash_analysis.cli.resolve import properties_of
+
+    assert properties_of(back)['audi'].wheelbase_m is None
+
+
+def test_a_newer_properties_definition_with_more_fields_reads_the_known_ones(tmp_path):
+    newer = definition(PROPERTIES_TYPE) + 'float64 toe  # rad, a field of a later version\n'
+    from crash_analysis.bag.writer import BagWriter
+
+    encode = serialize_dynamic(PROPERTIES_TYPE, newer)[PROPERTIES_TYPE]
+
+    target = tmp_path / 'newer.mcap'
+    with BagWriter(target, fsync=False) as bag:
+        bag.add_topic('/vehicles/audi/properties', PROPERTIES_TYPE, definition=newer)
+        props = {
+            'vehicle_id': 'audi',
+            'mass': 2300.0,
+            'yaw_inertia': 4277.0,
+            'length': 5.051,
+            'width': 1.894,
+            'cg_to_front': 2.33,
+            'cg_to_left': math.nan,
+            'wheelbase': 2.944,
+            'cg_to_front_axle': math.nan,
+            'track': 1.629,
+            'cg_height': 0.558,
+            'tyre_cornering_stiffness': math.nan,
+            'wheel_brake': [0.0, 1.0, 0.0, 0.0],
+            'steer': 0.0,
+            'toe': 0.01,
+        }
+        bag.write('/vehicles/audi/properties', encode(props), log_time_ns=1, publish_time_ns=1)
+        bag.add_topic('/vehicles/audi/state', STATE_TYPE, definition=definition(STATE_TYPE))
+        state = encoder(STATE_TYPE)(state_dict('audi', 10, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0))
+        bag.write('/vehicles/audi/state', state, log_time_ns=10, publish_time_ns=10)
+    audi = run_from_recording(target).track('audi')
+    assert (audi.wheelbase_m, audi.track_m, audi.wheels) == (2.944, 1.629, (0.0, 1.0, 0.0, 0.0))
+
+
+def test_a_properties_definition_of_other_fields_is_refused_naming_them(tmp_path):
+    from crash_analysis.bag.errors import RecordingError
+
+    other = OLD_PROPERTIES_DEFINITION.replace('float64 yaw_inertia ', 'float64 yaw_moment ')
+    run = synth_crash_run(0.1, rate_hz=20.0)
+    path = _write_with_properties_definition(run, tmp_path / 'other.mcap', other)
+    with pytest.raises(
+        RecordingError,
+        match=r'/vehicles/audi/properties: the recorded VehicleProperties definition has the '
+        r"fields \['vehicle_id', 'mass', 'yaw_moment', ",
+    ):
+        run_from_recording(path)
