@@ -19,13 +19,23 @@
 #
 # Dimensions: manufacturers' length and width; CG positions are estimates (about 47 % and 42 %
 # of the wheelbase behind the front axle), not given in the paper.
+#
+# Chassis, for the tyre run-out: wheelbase and (front) track are manufacturer data (Audi A8 D3,
+# 2002-2009: 2.944 m, 1.629 m; Mazda 6 GG, 2002-2007: 2.675 m, 1.540 m). cg_to_front_axle_m is
+# the CG estimate above (0.47 * 2.944 m, 0.42 * 2.675 m); with cg_to_front_m it puts the front
+# axle 0.946 m and 0.926 m behind the front bumpers (the cars' front overhangs are about
+# 0.9-1.0 m). CG heights are the paper's, for the laden cars (Sec. 2, after its ref. [13]).
+# The paper says nothing of braking or steering after the impact: the wheels roll freely
+# (the default) and are not steered; tyre cornering stiffness is the model's default.
 name: paper_crash
 description: Zalewski, oblique frontal crash, Audi A8 (2300 kg) vs Mazda 6 (1750 kg)
 world_frame: map
 sample_rate_hz: 100.0
 duration_s: 5.0
 runout:
+  model: tyres             # the planar car on four tyres (simple: the CG's Coulomb slide)
   friction: 0.8            # tyre-road, dry asphalt (the paper's mu = 0.8)
+  rolling_resistance: 0.015
 vehicles:
   - id: audi
     mass_kg: 2300.0
@@ -33,6 +43,10 @@ vehicles:
     length_m: 5.051
     width_m: 1.894
     cg_to_front_m: 2.33
+    wheelbase_m: 2.944
+    cg_to_front_axle_m: 1.384
+    track_m: 1.629
+    cg_height_m: 0.558
     position_m: [-8.5179, 0.1429]
     yaw_deg: -22.1055
     speed_kmh: 54.0
@@ -44,6 +58,10 @@ vehicles:
     length_m: 4.675
     width_m: 1.780
     cg_to_front_m: 2.05
+    wheelbase_m: 2.675
+    cg_to_front_axle_m: 1.124
+    track_m: 1.540
+    cg_height_m: 0.573
     position_m: [6.6684, 1.5631]
     yaw_deg: 168.1619
     speed_kmh: 43.0

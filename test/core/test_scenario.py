@@ -2,6 +2,7 @@
 
 import math
 import pathlib
+import re
 
 import pytest
 
@@ -40,7 +41,7 @@ def test_free_motion_is_constant_velocity_and_yaw_rate():
 def test_runout_slides_the_coulomb_distance_and_stops():
     # v^2 / (2 mu g) and v / (mu g), from the work-energy theorem and impulse-momentum.
     mu, v = 0.8, 20.0
-    runout = runout_for(_sample(vx=12.0, vy=16.0), CAR, friction=mu)
+    runout = runout_for(_sample(vx=12.0, vy=16.0), CAR, friction=mu, model='simple')
     stop_s = v / (mu * STANDARD_GRAVITY_MPS2)
     rest = runout.state_at(round(10 * NS))
     travelled = math.dist(rest.position_m, (1.0, 2.0))
@@ -54,7 +55,7 @@ def test_runout_slides_the_coulomb_distance_and_stops():
 
 
 def test_runout_yaw_rate_decays_linearly_to_zero():
-    runout = runout_for(_sample(yaw_rate=-2.0), CAR, friction=0.8)
+    runout = runout_for(_sample(yaw_rate=-2.0), CAR, friction=0.8, model='simple')
     alpha = runout.yaw_deceleration_rad_s2
     assert alpha > 0
     stop_s = 2.0 / alpha
@@ -68,7 +69,9 @@ def test_runout_yaw_rate_decays_linearly_to_zero():
 
 def test_runout_rejects_non_positive_friction():
     with pytest.raises(ValueError, match='friction must be > 0, got -0.1'):
-        runout_for(_sample(), CAR, friction=-0.1)
+        runout_for(_sample(), CAR, friction=-0.1, model='simple')
+    with pytest.raises(ValueError, match='friction must be a finite number > 0, got -0.1'):
+        runout_for(_sample(), CAR, friction=-0.1)  # the tyre model's road
 
 
 def _minimal(**vehicle):
@@ -177,3 +180,56 @@ def test_a_swapped_contact_solves_to_the_mirrored_impact():
     assert b.impulse_ns == pytest.approx(tuple(-p for p in a.impulse_ns), rel=1e-12)
     assert b.vehicles[0].velocity_mps == pytest.approx(a.vehicles[1].velocity_mps, rel=1e-12)
     assert b.vehicles[1].yaw_rate_rad_s == pytest.approx(a.vehicles[0].yaw_rate_rad_s, rel=1e-12)
+
+
+def test_the_runout_defaults_to_the_tyre_model_on_dry_asphalt():
+    scenario = scenario_from_mapping(_minimal())
+    assert scenario.runout_model == 'tyres'
+    assert scenario.runout_friction == 0.8
+    assert scenario.rolling_resistance == 0.015
+    assert scenario.runout_max_time_s == 60.0
+
+
+def test_the_runout_section_sets_model_friction_rolling_resistance_and_time():
+    runout = {'model': 'simple', 'friction': 0.4, 'rolling_resistance': 0, 'max_time_s': 5}
+    scenario = scenario_from_mapping(_minimal() | {'runout': runout})
+    assert (scenario.runout_model, scenario.runout_friction) == ('simple', 0.4)
+    assert (scenario.rolling_resistance, scenario.runout_max_time_s) == (0.0, 5.0)
+
+
+@pytest.mark.parametrize(
+    'runout, message',
+    [
+        ({'model': 'coulomb'}, "runout.model must be one of tyres, simple, got 'coulomb'"),
+        ({'model': None}, 'runout.model must be one of tyres, simple, got None'),
+        ({'friction': 0}, 'runout.friction must be > 0, got 0.0'),
+        ({'friction': 'dry'}, "runout: friction must be a finite number, got 'dry'"),
+        ({'rolling_resistance': -0.01}, 'runout.rolling_resistance must be >= 0, got -0.01'),
+        ({'max_time_s': 0}, 'runout.max_time_s must be > 0, got 0.0'),
+        ({'max_time_s': float('inf')}, 'runout: max_time_s must be a finite number, got inf'),
+    ],
+)
+def test_a_bad_runout_value_is_refused_naming_it(runout, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        scenario_from_mapping(_minimal() | {'runout': runout})
+
+
+def test_the_paper_cars_carry_their_manufacturers_chassis():
+    scenario = load_scenario(REPO / 'scenarios' / 'paper_crash.yaml')
+    cars = {v.properties.vehicle_id: v.properties for v in scenario.vehicles}
+    assert scenario.runout_model == 'tyres' and scenario.runout_friction == 0.8
+    # Audi A8 D3 and Mazda 6 GG: wheelbase and front track (manufacturer data); CG heights of
+    # the laden cars (the paper, Sec. 2).
+    assert (cars['audi'].wheelbase_m, cars['audi'].track_m) == (2.944, 1.629)
+    assert (cars['mazda'].wheelbase_m, cars['mazda'].track_m) == (2.675, 1.540)
+    assert (cars['audi'].cg_height_m, cars['mazda'].cg_height_m) == (0.558, 0.573)
+    for vehicle_id, share in (('audi', 0.47), ('mazda', 0.42)):
+        properties = cars[vehicle_id]
+        # The file's CG estimate: this share of the wheelbase behind the front axle.
+        assert properties.cg_to_front_axle_m == pytest.approx(
+            share * properties.wheelbase_m, abs=1e-3
+        )
+        front_overhang = properties.cg_to_front_m - properties.cg_to_front_axle_m
+        rear_overhang = properties.length_m - properties.wheelbase_m - front_overhang
+        assert 0.9 <= front_overhang <= 1.0 and 1.0 <= rear_overhang <= 1.2
+        assert properties.wheels == (0.0, 0.0, 0.0, 0.0)  # the paper says nothing of braking

@@ -1,6 +1,7 @@
-"""Vehicle motion between impacts: free motion before, Coulomb sliding to rest after.
+"""Vehicle motion between impacts: free motion before, the simple Coulomb slide after.
 
-The run-out model is deliberately simple (documented in the README):
+The first round's run-out model, kept selectable (`runout.model: simple`); the tyre model of
+:mod:`.dynamics` is the default:
 - the CG slides on Coulomb friction: a constant deceleration mu*g against the post-impact
   velocity, whose direction stays fixed, until the vehicle stops;
 - the yaw rate decays linearly at alpha = mu*g*m*d/I, where d, the tyres' mean distance from the
@@ -11,10 +12,10 @@ from dataclasses import dataclass, replace
 import math
 
 from crash_analysis.core.contact import StateSample
+from crash_analysis.core.runout.chassis import STANDARD_GRAVITY_MPS2
 from crash_analysis.core.vehicle import VehicleProperties
 
 
-STANDARD_GRAVITY_MPS2 = 9.80665
 NS_PER_S = 1_000_000_000
 
 
