@@ -5,10 +5,13 @@ the recorded vehicle states and properties, finds the contacts again with the co
 detector, solves every impact once per variant (the product of the values given), and writes
 a comparison table (stdout, CSV and JSON) and one MCAP per variant. No ROS graph is used.
 
-In a variant's MCAP the states up to the first impact are the recorded ones (bytes copied);
-after it, the vehicles of that impact slide from the variant's post-impact states by the
-run-out model of `runout` at the recorded stamps, so runs can be compared in Rerun. Secondary
-impacts of a variant's re-simulated motion are not searched for (documented gap).
+Each variant is re-simulated from its first impact on (core.pipeline.resimulate): the vehicles
+of an impact move from the variant's post-impact states by the run-out model (`--runout-model`,
+the tyre model by default) at the recorded stamps, and the contact detector runs over that
+motion, so an impact of the re-simulated run-out (a secondary impact) is found, solved and
+recorded too. In a variant's MCAP the states before a vehicle's first impact are the recorded
+ones (bytes copied); after it, its re-simulated run-out, continued past the recording's end at
+the recorded sample period until it is at rest.
 """
 
 import argparse
@@ -28,7 +31,7 @@ import numpy as np
 from crash_analysis.bag.errors import RecordingError
 from crash_analysis.bag.reader import read_messages, recording_info, schema_texts
 from crash_analysis.bag.writer import BagWriter, PARAMETERS_METADATA_NAME
-from crash_analysis.core.contact import ContactDetector, ContactEvent, StateSample
+from crash_analysis.core.contact import StateSample
 from crash_analysis.core.errors import CommandError, EXIT_FAILED, program, run_command
 from crash_analysis.core.impact import ImpactSettings, MODEL_SETTINGS, MODELS
 from crash_analysis.core.parameters import (
@@ -38,8 +41,8 @@ from crash_analysis.core.parameters import (
     VEHICLE_PARAMETERS,
     vehicle_properties_from,
 )
-from crash_analysis.core.pipeline import solve_contact, SolvedImpact
-from crash_analysis.core.runout import runout_for
+from crash_analysis.core.pipeline import resimulate, Resimulation, RunOutFactory, SolvedImpact
+from crash_analysis.core.runout import DEFAULT_MAX_TIME_S, Road, runout_for, RUNOUT_MODELS
 from crash_analysis.core.vehicle import VehicleProperties
 from crash_analysis.ros.cdr import compile_flat_deserializer, compile_serializer
 from crash_analysis.ros.conversion import impact_msg_from_solved, state_msg_from_sample
@@ -58,12 +61,21 @@ DEFAULTS = {spec.name: spec.default for spec in NODE_PARAMETERS}
 
 @dataclass(frozen=True)
 class Variant:
-    """One set of impact settings and the impacts it gives for the run's contacts."""
+    """One set of impact settings and the run it gives: its impacts and re-simulated motion."""
 
     name: str
     settings: ImpactSettings
-    impacts: tuple[SolvedImpact, ...]
-    errors: tuple[str, ...]
+    resimulation: Resimulation
+
+    @property
+    def impacts(self) -> tuple[SolvedImpact, ...]:
+        """Return the variant's impacts in the order they happened."""
+        return self.resimulation.impacts
+
+    @property
+    def errors(self) -> tuple[str, ...]:
+        """Return the variant's failed solves."""
+        return self.resimulation.errors
 
 
 _STATE_STAMP = compile_flat_deserializer(VehicleState)
@@ -138,38 +150,74 @@ def properties_of(run: RunData) -> dict[str, VehicleProperties]:
             width_m=float(track.width_m),
             cg_to_front_m=track.cg_to_front_m,
             cg_to_left_m=track.cg_to_left_m,
+            wheelbase_m=track.wheelbase_m,
+            cg_to_front_axle_m=track.cg_to_front_axle_m,
+            track_m=track.track_m,
+            cg_height_m=track.cg_height_m,
+            tyre_cornering_stiffness_n_per_rad=track.tyre_cornering_stiffness_n_per_rad,
+            wheels=track.wheels,
+            steer_rad=track.steer_rad,
         )
     return properties
 
 
-def detect_run_contacts(
-    run: RunData, properties: dict[str, VehicleProperties], **detector_options: Any
-) -> list[ContactEvent]:
-    """Return the impacts the contact detector finds in the run's recorded states."""
-    order = vehicle_order(run)
-    detector = ContactDetector({v: properties[v].footprint for v in order}, **detector_options)
-    events = []
-    for sample in samples_of(run):
-        events += [e for e in detector.add_sample(sample) if e.kind == 'impact']
-    return events
+def runout_factory(
+    model: str = 'tyres',
+    *,
+    friction: float = Road().friction,
+    rolling_resistance: float = Road().rolling_resistance,
+    max_time_s: float = DEFAULT_MAX_TIME_S,
+) -> RunOutFactory:
+    """Return what moves a vehicle from its post-impact state: the run-out model named."""
+
+    def motion(start: StateSample, properties: VehicleProperties) -> Any:
+        return runout_for(
+            start,
+            properties,
+            friction=friction,
+            model=model,
+            rolling_resistance=rolling_resistance,
+            max_time_s=max_time_s,
+        )
+
+    return motion
 
 
 def solve_variants(
-    events: Sequence[ContactEvent],
+    run: RunData,
     properties: dict[str, VehicleProperties],
     settings_list: Sequence[ImpactSettings],
+    runout_of: RunOutFactory,
+    **detector_options: Any,
 ) -> list[Variant]:
-    """Solve every contact with every settings; a failing solve is kept as an error."""
-    variants = []
-    for settings in settings_list:
-        impacts, errors = [], []
-        for event in events:
-            try:
-                impacts.append(solve_contact(event, properties, settings))
-            except (ValueError, RuntimeError) as error:
-                errors.append(f'impact at {event.stamp_ns} ns: {error}')
-        variants.append(Variant(variant_name(settings), settings, tuple(impacts), tuple(errors)))
-    return variants
+    """Re-simulate the run once per settings; a failing solve is kept as the variant's error."""
+    samples = samples_of(run)
+    order = vehicle_order(run)
+    period = sample_period_ns(run)
+    return [
+        Variant(
+            variant_name(settings),
+            settings,
+            resimulate(
+                samples,
+                properties,
+                order,
+                settings,
+                runout_of,
+                extend_period_ns=period,
+                **detector_options,
+            ),
+        )
+        for settings in settings_list
+    ]
+
+
+def sample_period_ns(run: RunData) -> int | None:
+    """Return the median period between a vehicle's recorded states (None: too few)."""
+    gaps = [np.diff(t.stamp_ns) for t in run.tracks if t.stamp_ns.size > 1]
+    joined = np.concatenate(gaps) if gaps else np.zeros(0)
+    joined = joined[joined > 0]
+    return int(np.median(joined)) if joined.size else None
 
 
 def variant_name(settings: ImpactSettings) -> str:
@@ -206,6 +254,7 @@ def table_rows(variants: Sequence[Variant]) -> list[dict[str, Any]]:
             row: dict[str, Any] = {
                 'variant': variant.name,
                 'impact': index,
+                'pair': '-'.join(solved.event.vehicle_ids),
                 'model': result.model,
                 'restitution': variant.settings.restitution,
                 'friction': (
@@ -238,6 +287,8 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """Return the rows as a fixed-width text table."""
     columns = [
         ('variant', 'variant', '{}'),
+        ('impact', '#', '{}'),
+        ('contact_time_s', 't s', '{:.3f}'),
         ('regime', 'regime', '{}'),
         ('impulse_ns', 'P (N*s)', '{:.0f}'),
         ('speed_after_1_kmh', "v1' km/h", '{:.1f}'),
@@ -249,10 +300,13 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
         ('energy_dissipated_j', 'E diss kJ', None),
     ]
     width = max([len(r['variant']) for r in rows] + [8]) + 2
-    header = f'{"variant":<{width}}' + ''.join(f'{title:>11}' for _, title, _ in columns[1:])
+    pair = max([len(r['pair']) for r in rows] + [4]) + 2
+    header = f'{"variant":<{width}}{"pair":<{pair}}' + ''.join(
+        f'{title:>11}' for _, title, _ in columns[1:]
+    )
     lines = [header]
     for row in rows:
-        cells = [f'{row["variant"]:<{width}}']
+        cells = [f'{row["variant"]:<{width}}{row["pair"]:<{pair}}']
         for key, _, fmt in columns[1:]:
             value = row[key]
             cells.append(f'{value / 1e3:>11.1f}' if fmt is None else f'{fmt.format(value):>11}')
@@ -264,25 +318,19 @@ def write_variant_recording(
     source: pathlib.Path,
     target: pathlib.Path,
     variant: Variant,
-    properties: dict[str, VehicleProperties],
     *,
-    runout_friction: float,
     world_frame: str,
     run: RunData,
+    note: str,
 ) -> None:
-    """Write a variant's run: recorded inputs up to its first impact, then its run-out.
+    """Write a variant's run: recorded inputs up to each vehicle's first impact, then its motion.
 
-    Only VehicleState inputs are re-simulated; Odometry inputs are copied as recorded.
+    Only VehicleState inputs are re-simulated; Odometry inputs are copied as recorded. States
+    sampled past the recording's end (the run-out continued to rest) are appended.
     """
     info = recording_info(source)
     schemas = schema_texts(source)
-    first = variant.impacts[0] if variant.impacts else None
-    runouts = {}
-    if first is not None:
-        for sample in first.post_impact_states():
-            runouts[sample.vehicle_id] = runout_for(
-                sample, properties[sample.vehicle_id], friction=runout_friction
-            )
+    resimulation = variant.resimulation
     skipped = {t.topic for t in info.topics if t.type_name == IMPACT_TYPE}
     skipped |= {t.topic for t in info.topics if t.topic.endswith('/post_impact_state')}
     vehicle_of = {topic: vehicle_id for vehicle_id, topic in run.input_topics.items()}
@@ -304,11 +352,10 @@ def write_variant_recording(
                 continue
             data = message.data
             vehicle_id = vehicle_of.get(message.topic, '')
-            if vehicle_id in runouts and message.topic in state_topics and first is not None:
+            if vehicle_id in resimulation.runouts and message.topic in state_topics:
                 sec, nanosec = _STATE_STAMP(data)[:2]
-                stamp_ns = sec * 1_000_000_000 + nanosec
-                if stamp_ns > first.event.stamp_ns:
-                    state = runouts[vehicle_id].state_at(stamp_ns)
+                state = resimulation.state_at(vehicle_id, sec * 1_000_000_000 + nanosec)
+                if state is not None:
                     data = _SERIALIZE_STATE(state_msg_from_sample(state, world_frame))
             writer.write(
                 message.topic,
@@ -316,6 +363,15 @@ def write_variant_recording(
                 log_time_ns=message.log_time_ns,
                 publish_time_ns=message.publish_time_ns,
             )
+        for sample in resimulation.extra_samples:
+            topic_name = run.input_topics.get(sample.vehicle_id)
+            if topic_name in state_topics:
+                writer.write(
+                    topic_name,
+                    _SERIALIZE_STATE(state_msg_from_sample(sample, world_frame)),
+                    log_time_ns=sample.stamp_ns,
+                    publish_time_ns=sample.stamp_ns,
+                )
         if variant.impacts:
             writer.add_topic(impacts_topic, IMPACT_TYPE)
         for index, solved in enumerate(variant.impacts):
@@ -349,12 +405,7 @@ def write_variant_recording(
         )
         writer.add_metadata(
             'crash_analysis/run',
-            {
-                'variant': variant.name,
-                'source': source.name,
-                'runout_friction': str(runout_friction),
-                'note': 'states after the first impact re-simulated with the run-out model',
-            },
+            {'variant': variant.name, 'source': source.name, 'note': note},
         )
 
 
@@ -437,6 +488,16 @@ def _positive(text: str) -> float:
     return value
 
 
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f'must be a number >= 0, got {text!r}')
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=program('resolve'), description=__doc__.splitlines()[0])
     parser.add_argument('recording', type=pathlib.Path, help='a run recorded to MCAP')
@@ -473,6 +534,20 @@ def _parser() -> argparse.ArgumentParser:
         type=_positive,
         default=0.8,
         help='tyre-road friction of the re-simulated run-out (default 0.8)',
+    )
+    parser.add_argument(
+        '--runout-model',
+        choices=RUNOUT_MODELS,
+        default='tyres',
+        help='run-out model after an impact: the vehicle on its tyres (default) or the simple '
+        'Coulomb slide of the CG',
+    )
+    parser.add_argument(
+        '--rolling-resistance',
+        type=_non_negative,
+        default=Road().rolling_resistance,
+        help='tyres model: rolling-resistance coefficient '
+        f'(default {Road().rolling_resistance:g})',
     )
     parser.add_argument(
         '--out',
@@ -528,8 +603,13 @@ def _resolve(options: argparse.Namespace) -> int:
     properties = properties_of(run)
     values = recorded_values(run)
     grid = settings_grid(options, values)
-    events = detect_run_contacts(run, properties, **detector_options_from(values))
-    if not events:
+    runout_of = runout_factory(
+        options.runout_model,
+        friction=options.runout_friction,
+        rolling_resistance=options.rolling_resistance,
+    )
+    variants = solve_variants(run, properties, grid, runout_of, **detector_options_from(values))
+    if not any(v.impacts or v.errors for v in variants):
         raise CommandError(
             f'{recording}: the detector finds no impact in the recorded states', EXIT_FAILED
         )
@@ -538,7 +618,6 @@ def _resolve(options: argparse.Namespace) -> int:
         # copies every topic, so every chunk must be readable before anything is written.
         for _ in read_messages(recording, decode=False):
             pass
-    variants = solve_variants(events, properties, grid)
     out = options.out or recording.parent
     stem = recording.stem
     paths = output_paths(out, stem, variants, mcap=not options.no_mcap)
@@ -579,10 +658,15 @@ def _resolve(options: argparse.Namespace) -> int:
                 recording,
                 target,
                 variant,
-                properties,
-                runout_friction=options.runout_friction,
                 world_frame=frame,
                 run=run,
+                note=f'states after each impact re-simulated: run-out model '
+                f'{options.runout_model}, road friction {options.runout_friction:g}'
+                + (
+                    f', rolling resistance {options.rolling_resistance:g}'
+                    if options.runout_model == 'tyres'
+                    else ''
+                ),
             )
         except BaseException:
             target.unlink(missing_ok=True)
@@ -595,7 +679,11 @@ def _resolve(options: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     # Printed last: a reader that stops early (`resolve ... | head`) costs no file and no error.
-    print(f'{recording}: {len(events)} impact(s), {len(variants)} variant(s)\n')
+    counts = sorted({len(v.impacts) for v in variants})
+    print(
+        f'{recording}: {"/".join(map(str, counts))} impact(s), {len(variants)} variant(s), '
+        f'run-out model {options.runout_model}\n'
+    )
     print(format_table(rows))
     print()
     for path in written:

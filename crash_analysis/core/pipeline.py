@@ -1,9 +1,9 @@
 """From a detected contact to a solved impact: the contact detector feeding the impact model."""
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import cast, TypedDict, Unpack
+from typing import cast, Protocol, TypedDict, Unpack
 
 from crash_analysis.core.contact import ContactDetector, ContactEvent, StateSample
 from crash_analysis.core.impact import (
@@ -123,3 +123,115 @@ def analyse_samples(
             else:
                 other.append(event)
     return solved, other
+
+
+class MotionAfterImpact(Protocol):
+    """A vehicle's motion from a post-impact state: the run-out models of core.runout."""
+
+    @property
+    def start(self) -> StateSample:
+        """The post-impact state the motion starts from."""
+        ...
+
+    @property
+    def rest_ns(self) -> int:
+        """The stamp from which the vehicle is at rest (or its motion ends)."""
+        ...
+
+    def state_at(self, stamp_ns: int) -> StateSample:
+        """The vehicle's state at stamp_ns >= start.stamp_ns."""
+        ...
+
+
+RunOutFactory = Callable[[StateSample, VehicleProperties], MotionAfterImpact]
+
+
+@dataclass(frozen=True)
+class Resimulation:
+    """A run re-simulated from its first impact on: every impact found and each vehicle's motion.
+
+    ``runouts`` holds, per vehicle, the motions that followed its impacts in the order they
+    started; before the first of them the vehicle moves as recorded.
+    """
+
+    impacts: tuple[SolvedImpact, ...]
+    errors: tuple[str, ...]
+    runouts: Mapping[str, tuple[MotionAfterImpact, ...]]
+    extra_samples: tuple[StateSample, ...] = ()
+
+    def state_at(self, vehicle_id: str, stamp_ns: int) -> StateSample | None:
+        """Return the re-simulated state at stamp_ns; None while the vehicle moves as recorded."""
+        current = None
+        for motion in self.runouts.get(vehicle_id, ()):
+            if motion.start.stamp_ns < stamp_ns:
+                current = motion
+        return None if current is None else current.state_at(stamp_ns)
+
+
+def resimulate(
+    samples: Iterable[StateSample],
+    properties: Mapping[str, VehicleProperties],
+    order: Sequence[str],
+    settings: ImpactSettings,
+    runout_of: RunOutFactory,
+    *,
+    extend_period_ns: int | None = None,
+    **detector_options: Unpack[_DetectorOptions],
+) -> Resimulation:
+    """Re-simulate recorded samples: solve each impact found, move its vehicles by `runout_of`.
+
+    The samples (in stamp order) go through the contact detector; once a vehicle has taken part
+    in an impact, its later samples are replaced by its run-out at the same stamps, so impacts
+    of the re-simulated motion (secondary impacts) are found and solved too, each starting new
+    run-outs. After the last recorded stamp, vehicles still moving in a run-out are sampled on
+    every `extend_period_ns` until they are at rest (those samples are ``extra_samples``);
+    vehicles that never had an impact are not extended. A solve that fails is kept in
+    ``errors``, its vehicles keep moving as before. Vehicle 1 of a pair is the first in `order`.
+    """
+    detector = ContactDetector({v: properties[v].footprint for v in order}, **detector_options)
+    impacts: list[SolvedImpact] = []
+    errors: list[str] = []
+    runouts: dict[str, list[MotionAfterImpact]] = {}
+    last_ns: dict[str, int] = {}
+
+    def feed(sample: StateSample) -> None:
+        for event in detector.add_sample(sample):
+            if event.kind != 'impact':
+                continue
+            try:
+                solved = solve_contact(event, properties, settings)
+            except (ValueError, RuntimeError) as error:
+                errors.append(f'impact at {event.stamp_ns} ns: {error}')
+                continue
+            impacts.append(solved)
+            for state in solved.post_impact_states():
+                motion = runout_of(state, properties[state.vehicle_id])
+                runouts.setdefault(state.vehicle_id, []).append(motion)
+
+    def moved(sample: StateSample) -> StateSample:
+        motions = runouts.get(sample.vehicle_id)
+        if motions and motions[-1].start.stamp_ns < sample.stamp_ns:
+            return motions[-1].state_at(sample.stamp_ns)
+        return sample
+
+    for recorded in samples:
+        if recorded.vehicle_id not in properties:
+            continue
+        last_ns[recorded.vehicle_id] = recorded.stamp_ns
+        feed(moved(recorded))
+    extra: list[StateSample] = []
+    if extend_period_ns and runouts and last_ns:
+        stamp = max(last_ns.values())
+        while any(runouts[v][-1].rest_ns > stamp for v in runouts):
+            stamp += extend_period_ns
+            for vehicle_id in order:
+                if vehicle_id in runouts and last_ns.get(vehicle_id, stamp) < stamp:
+                    sample = moved(replace(runouts[vehicle_id][-1].start, stamp_ns=stamp))
+                    extra.append(sample)
+                    feed(sample)
+    return Resimulation(
+        impacts=tuple(impacts),
+        errors=tuple(errors),
+        runouts={v: tuple(m) for v, m in runouts.items()},
+        extra_samples=tuple(extra),
+    )
