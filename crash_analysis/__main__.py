@@ -11,6 +11,11 @@ from crash_analysis.core.errors import EXIT_BAD_INPUT, EXIT_OK
 COMMANDS = {
     'main': ('crash_analysis.cli.main_job', 'main', 'run the paper crash on a live ROS 2 graph'),
     'solve': ('crash_analysis.cli.solve', 'main', 'solve one impact from a YAML/JSON case'),
+    'runout': (
+        'crash_analysis.cli.runout',
+        'main',
+        'move vehicles to rest on their tyres from a YAML/JSON case',
+    ),
     'resolve': (
         'crash_analysis.cli.resolve',
         'main',

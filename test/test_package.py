@@ -207,7 +207,13 @@ print('rclpy imported' if 'rclpy' in sys.modules else 'rclpy not imported', file
 
 @pytest.mark.parametrize(
     'argv',
-    [['--help'], ['solve', '--help'], ['recover', '--help'], ['view', '--help']],
+    [
+        ['--help'],
+        ['solve', '--help'],
+        ['runout', '--help'],
+        ['recover', '--help'],
+        ['view', '--help'],
+    ],
     ids=' '.join,
 )
 def test_help_and_solve_import_no_rclpy(argv):

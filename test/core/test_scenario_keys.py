@@ -5,8 +5,9 @@ import re
 
 import pytest
 
-from crash_analysis.bag.case_files import load_scenario
+from crash_analysis.bag.case_files import load_scenario, read_mapping
 from crash_analysis.cli.solve import load_case
+from crash_analysis.core.runout.case import runout_case_from_mapping
 from crash_analysis.core.scenario import scenario_from_mapping
 
 
@@ -63,8 +64,100 @@ def test_an_unknown_runout_key_is_refused():
 
 
 def test_a_key_like_no_valid_one_lists_the_valid_keys():
-    with pytest.raises(ValueError, match=r"runout: unknown key 'zzz'; valid keys: friction$"):
+    with pytest.raises(
+        ValueError,
+        match=r"runout: unknown key 'zzz'; valid keys: friction, max_time_s, model, "
+        r'rolling_resistance$',
+    ):
         scenario_from_mapping(_scenario() | {'runout': {'friction': 0.7, 'zzz': 1}})
+
+
+def test_a_misspelt_runout_key_names_the_new_ones():
+    data = _scenario() | {'runout': {'rolling_resistence': 0.01, 'max_time': 30}}
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "runout: unknown keys 'max_time' (did you mean 'max_time_s'?), "
+            "'rolling_resistence' (did you mean 'rolling_resistance'?)"
+        ),
+    ):
+        scenario_from_mapping(data)
+
+
+def test_the_chassis_keys_of_a_vehicle_become_its_properties():
+    scenario = scenario_from_mapping(
+        _scenario(
+            wheelbase_m=2.7,
+            cg_to_front_axle_m=1.2,
+            track_m=1.55,
+            cg_height_m=0,
+            tyre_cornering_stiffness_n_per_rad=60000,
+            wheels=['locked', 'rolling', 0.5, 'braked'],
+            steer_rad=-0.1,
+        )
+    )
+    properties = scenario.vehicles[0].properties
+    assert (properties.wheelbase_m, properties.cg_to_front_axle_m, properties.track_m) == (
+        2.7,
+        1.2,
+        1.55,
+    )
+    assert properties.cg_height_m == 0.0  # 0: no load transfer, not "not given"
+    assert properties.tyre_cornering_stiffness_n_per_rad == 60000.0
+    assert properties.wheels == (1.0, 0.0, 0.5, 0.15)
+    assert properties.steer_rad == -0.1
+
+
+def test_a_vehicle_without_chassis_keys_leaves_them_to_the_model():
+    properties = scenario_from_mapping(_scenario()).vehicles[0].properties
+    assert properties.wheelbase_m is None and properties.cg_height_m is None
+    assert properties.wheels == (0.0, 0.0, 0.0, 0.0) and properties.steer_rad == 0.0
+
+
+@pytest.mark.parametrize(
+    'change, message',
+    [
+        (
+            {'wheels': 'blocked'},
+            "vehicle 'a': wheels must be one of rolling, locked, braked or a brake fraction in "
+            "[0, 1], or a list of 4 of them, got 'blocked'",
+        ),
+        (
+            {'wheels': ['locked', 'rolling']},
+            "vehicle 'a': wheels must list 4 wheels (front_left, front_right, rear_left, "
+            "rear_right), got 2: ['locked', 'rolling']",
+        ),
+        (
+            {'wheels': [0, 0, 0, 1.5]},
+            "vehicle 'a': wheels[3] (rear_right) must be one of rolling, locked, braked or a "
+            'brake fraction in [0, 1], got 1.5',
+        ),
+        ({'wheelbase_m': 'long'}, "vehicle 'a': wheelbase_m must be a finite number, got 'long'"),
+        ({'steer_rad': True}, "vehicle 'a': steer_rad must be a finite number, got True"),
+        (
+            {'wheelbase_m': 5.0},
+            "vehicle 'a': wheelbase_m must be a finite number in (0, length_m = 4.0], or None "
+            "(the run-out model's default), got 5.0",
+        ),
+        (
+            {'track_m': 2.5},
+            "vehicle 'a': track_m must be a finite number in (0, width_m = 2.0], or None "
+            "(the run-out model's default), got 2.5",
+        ),
+        (
+            {'cg_height_m': -0.5},
+            "vehicle 'a': cg_height_m must be a finite number >= 0 (0: no load transfer), or "
+            "None (the run-out model's default), got -0.5",
+        ),
+        (
+            {'steer_rad': 2.0},
+            "vehicle 'a': steer_rad must be a finite number with |steer_rad| < pi/2, got 2.0",
+        ),
+    ],
+)
+def test_a_bad_chassis_value_is_refused_naming_the_vehicle_key_and_value(change, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        scenario_from_mapping(_scenario(**change))
 
 
 def test_a_key_of_a_case_file_is_not_matched_to_a_far_one():
@@ -124,8 +217,12 @@ def test_a_misspelt_key_in_a_file_names_the_file(tmp_path):
 
 @pytest.mark.parametrize('path', sorted((REPO / 'scenarios').glob('*.yaml')), ids=lambda p: p.name)
 def test_every_shipped_file_still_loads(path):
-    # The scenario files play on the graph; the others are impact case files for `solve`.
-    if 'sample_rate_hz' in path.read_text():
+    # The scenario files play on the graph; the run-out cases go to `runout`; the others are
+    # impact case files for `solve`.
+    if path.name.startswith('runout'):
+        case = runout_case_from_mapping(read_mapping(path))
+        assert case.vehicle_ids == ('audi', 'mazda')
+    elif 'sample_rate_hz' in path.read_text():
         scenario = load_scenario(path)
         assert {v.properties.vehicle_id for v in scenario.vehicles} == {'audi', 'mazda'}
         yaw_rates = {v.properties.vehicle_id: v.initial.yaw_rate_rad_s for v in scenario.vehicles}
