@@ -6,7 +6,7 @@ Tables 1 and 2, and writes `runs/<scenario>-<UTC time>.mcap` with its `.rrd` bes
 """
 
 import argparse
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import datetime
 import math
@@ -21,9 +21,11 @@ from ament_index_python.packages import get_package_prefix, get_package_share_di
 from crash_analysis_msgs.msg import ImpactResult, PlanarState
 
 from crash_analysis.bag.case_files import load_scenario
+from crash_analysis.core.contact import StateSample
 from crash_analysis.core.errors import CommandError, print_error, program, run_command
 from crash_analysis.core.impact import ImpactSettings, paper
 from crash_analysis.core.pipeline import solve_contact
+from crash_analysis.core.runout import runout_for, TyreRunOut
 from crash_analysis.nodes.impact_collector import ImpactCollector
 from crash_analysis.ros.conversion import contact_event_from_impact_msg
 from crash_analysis.ros.domain import DomainLease, explicit_domain_id, lease_domain
@@ -207,6 +209,60 @@ def comparison_table(impact: ImpactResult, scenario_path: pathlib.Path) -> str:
     return contact + header + '\n'.join(rows)
 
 
+def rest_table(impacts: Sequence[ImpactResult], scenario_path: pathlib.Path) -> str:
+    """Return where each vehicle comes to rest after its last impact, by the scenario's run-out.
+
+    The run-out is the scenario player's (same model, road and post-impact states), computed
+    here from the published post-impact states, so it is the rest pose even when the played
+    duration ended before the vehicles stopped.
+    """
+    scenario = load_scenario(scenario_path)
+    properties = {v.properties.vehicle_id: v.properties for v in scenario.vehicles}
+    last: dict[str, StateSample] = {}
+    for impact in impacts:
+        stamp_ns = impact.header.stamp.sec * NS_PER_S + impact.header.stamp.nanosec
+        for vehicle in (impact.vehicle_1, impact.vehicle_2):
+            state = vehicle.post_impact
+            last[vehicle.vehicle_id] = StateSample(
+                vehicle.vehicle_id,
+                stamp_ns,
+                (state.x, state.y),
+                state.yaw,
+                (state.vx, state.vy),
+                state.yaw_rate,
+            )
+    road = f'road friction {scenario.runout_friction:g}'
+    if scenario.runout_model == 'tyres':
+        road += f', rolling resistance {scenario.rolling_resistance:g}'
+    lines = [
+        f'rest positions ({scenario.runout_model} run-out, {road}):',
+        f'{"":14}{"x (m)":>9}{"y (m)":>9}{"heading (deg)":>15}{"rest after (s)":>16}'
+        f'{"path (m)":>10}',
+    ]
+    for vehicle_id, start in last.items():
+        if vehicle_id not in properties:
+            lines.append(f'  {vehicle_id:<12}not in the scenario')
+            continue
+        runout = runout_for(
+            start,
+            properties[vehicle_id],
+            friction=scenario.runout_friction,
+            model=scenario.runout_model,
+            rolling_resistance=scenario.rolling_resistance,
+            max_time_s=scenario.runout_max_time_s,
+        )
+        rest = runout.state_at(runout.rest_ns)
+        after_s = (runout.rest_ns - start.stamp_ns) / NS_PER_S
+        moving = isinstance(runout, TyreRunOut) and not runout.at_rest
+        path = f'{runout.path_length_m:>10.2f}' if isinstance(runout, TyreRunOut) else f'{"-":>10}'
+        lines.append(
+            f'  {vehicle_id:<12}{rest.position_m[0]:>9.2f}{rest.position_m[1]:>9.2f}'
+            f'{math.degrees(rest.yaw_rad):>15.1f}{after_s:>16.2f}{path}'
+            + ('  (still moving at the time limit)' if moving else '')
+        )
+    return '\n'.join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the main job's command-line parser."""
     parser = argparse.ArgumentParser(prog=program('main'), description=__doc__)
@@ -348,6 +404,8 @@ def _run_on(
         return 1
     print(f'\nmain: {len(impacts)} impact result(s) on /crash_analysis/impacts\n')
     print(comparison_table(impacts[0], scenario))
+    print()
+    print(rest_table(impacts, scenario))
     if not options.no_record and 'recorder' not in failed:
         print(f'\nmain: recorded {mcap_path}')
         rrd_path = mcap_path.with_suffix('.rrd')

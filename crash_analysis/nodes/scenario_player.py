@@ -1,15 +1,19 @@
 """The scenario player: plays a scenario file onto the graph as vehicle states with /clock.
 
 Each vehicle moves freely (constant world velocity and yaw rate) until the solver publishes its
-post-impact state; from then on it slides to rest by the run-out model of `runout`. When the
-footprints of two vehicles overlap the player waits (at most --impact-wait s of wall time) for
-the solver's post-impact states before it samples on, so the run is the same at any rate. When
-no solver answers that wait, the player says so once and waits no more at later overlaps.
+post-impact state; from then on it moves by the scenario's run-out model (`runout.model`: the
+vehicle on its tyres by default, or the simple Coulomb slide) until it is at rest, and a later
+post-impact state (a secondary impact) starts a new run-out. Whenever the footprints of two
+vehicles come into contact (an approach, or a run-out into another vehicle) the player waits (at
+most --impact-wait s of wall time) for the solver's post-impact states of both before it samples
+on, so the run is the same at any rate. When no solver answers that wait, the player says so
+once and waits no more at later contacts.
 """
 
 import argparse
 from dataclasses import replace
 import itertools
+import math
 import pathlib
 import sys
 import time
@@ -28,7 +32,7 @@ from crash_analysis.bag.case_files import load_scenario
 from crash_analysis.core.contact import StateSample
 from crash_analysis.core.contact.footprint import signed_gap_m
 from crash_analysis.core.errors import CommandError, program, run_command
-from crash_analysis.core.runout import free_motion, RunOut, runout_for
+from crash_analysis.core.runout import free_motion, RunOut, runout_for, TyreRunOut
 from crash_analysis.core.scenario import Scenario
 from crash_analysis.ros.arguments import init_ros, non_ros_arguments
 from crash_analysis.ros.conversion import (
@@ -52,6 +56,9 @@ LATCHED_QOS = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
 DEFAULT_SCENARIO = 'paper_crash.yaml'
+# A pair in contact is apart again (a later contact is a new impact) once its gap exceeds the
+# solver's default separation_margin (core.contact.ContactDetector).
+CONTACT_RELEASE_M = 0.05
 
 
 def default_scenario_path() -> pathlib.Path:
@@ -87,7 +94,9 @@ class ScenarioPlayer(Node):
             v.properties.vehicle_id: replace(v.initial, stamp_ns=START_STAMP_NS)
             for v in scenario.vehicles
         }
-        self._runouts: dict[str, RunOut] = {}
+        self._runouts: dict[str, RunOut | TyreRunOut] = {}
+        # Pairs whose footprints touch, and the stamp of the sample before the contact began.
+        self._contacts: dict[tuple[str, str], int] = {}
         self._solver_silent = False  # a wait for a verdict went unanswered: wait no more
         self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, 10)
         self._state_pubs = {}
@@ -114,12 +123,26 @@ class ScenarioPlayer(Node):
         except ValueError as error:
             self.get_logger().error(f'ignored post-impact state: {error}')
             return
-        self._runouts[vehicle_id] = runout_for(
-            sample, self._properties[vehicle_id], friction=self.scenario.runout_friction
-        )
+        scenario = self.scenario
+        try:
+            runout = runout_for(
+                sample,
+                self._properties[vehicle_id],
+                friction=scenario.runout_friction,
+                model=scenario.runout_model,
+                rolling_resistance=scenario.rolling_resistance,
+                max_time_s=scenario.runout_max_time_s,
+            )
+        except (ValueError, RuntimeError) as error:
+            self.get_logger().error(f'vehicle {vehicle_id!r}: no run-out: {error}')
+            return
+        self._runouts[vehicle_id] = runout
+        rest = runout.state_at(runout.rest_ns)
         self.get_logger().info(
-            f'vehicle {vehicle_id!r}: post-impact state at {sample.stamp_ns / NS_PER_S:.6f} s, '
-            f'sliding to rest'
+            f'vehicle {vehicle_id!r}: post-impact state at {sample.stamp_ns / NS_PER_S:.6f} s; '
+            f'{scenario.runout_model} run-out to rest at ({rest.position_m[0]:.2f}, '
+            f'{rest.position_m[1]:.2f}) m, heading {math.degrees(rest.yaw_rad):.1f} deg, '
+            f'{(runout.rest_ns - sample.stamp_ns) / NS_PER_S:.2f} s after the impact'
         )
 
     def state_at(self, vehicle_id: str, stamp_ns: int) -> StateSample:
@@ -129,10 +152,9 @@ class ScenarioPlayer(Node):
             return runout.state_at(stamp_ns)
         return free_motion(self._free[vehicle_id], stamp_ns)
 
-    def _overlapping_unresolved(self, states: dict[str, StateSample]) -> bool:
+    def _track_contacts(self, states: dict[str, StateSample], previous_ns: int) -> None:
+        """Note the pairs whose footprints touch at these states, and since when."""
         for a, b in itertools.combinations(states, 2):
-            if a in self._runouts and b in self._runouts:
-                continue
             pose_a = (*states[a].position_m, states[a].yaw_rad)
             pose_b = (*states[b].position_m, states[b].yaw_rad)
             gap = signed_gap_m(
@@ -142,6 +164,16 @@ class ScenarioPlayer(Node):
                 pose_b,
             )
             if gap <= 0.0:
+                self._contacts.setdefault((a, b), previous_ns)
+            elif gap > CONTACT_RELEASE_M:
+                self._contacts.pop((a, b), None)
+
+    def _overlapping_unresolved(self, states: dict[str, StateSample]) -> bool:
+        """Return True while a contact has no post-impact state of both vehicles since it began."""
+        for pair, since_ns in self._contacts.items():
+            if not all(
+                v in self._runouts and self._runouts[v].start.stamp_ns > since_ns for v in pair
+            ):
                 return True
         return False
 
@@ -170,6 +202,7 @@ class ScenarioPlayer(Node):
             self._clock_pub.publish(Clock(clock=time_msg_from_ns(stamp_ns)))
             for vehicle_id, sample in states.items():
                 self._state_pubs[vehicle_id].publish(state_msg_from_sample(sample, frame))
+            self._track_contacts(states, stamp_ns - period_ns)
             if self._overlapping_unresolved(states):
                 self._await_verdict(executor, states)
             if self._all_at_rest(stamp_ns):
