@@ -2,8 +2,10 @@
 
 Writes a synthetic recording (2 vehicles at 100 Hz for --minutes, driving towards each other
 on a long straight so that they meet at the end), then times `resolve`'s stages on it:
-reading the MCAP into a run, the contact detector over every recorded sample, and solving the
-contact for three restitution values. Prints samples/s per stage and overall.
+reading the MCAP into a run, and re-simulating it for three restitution values (per variant:
+the contact detector over every recorded sample, the impact solve, and the tyre run-out of
+both vehicles from their post-impact states, searched for secondary impacts). Prints samples/s
+per stage and overall.
 
     ./dev shell python benchmarks/bench_resolve.py [--minutes 10]
 """
@@ -18,7 +20,7 @@ from crash_analysis_msgs.msg import VehicleProperties, VehicleState
 from rclpy.serialization import serialize_message
 
 from crash_analysis.bag.writer import BagWriter
-from crash_analysis.cli.resolve import detect_run_contacts, properties_of, solve_variants
+from crash_analysis.cli.resolve import properties_of, runout_factory, solve_variants
 from crash_analysis.core.impact import ImpactSettings
 from crash_analysis.viz.run_data import run_from_recording
 
@@ -91,26 +93,24 @@ def main() -> None:
             run = run_from_recording(path)
             t1 = time.perf_counter()
             properties = properties_of(run)
-            events = detect_run_contacts(run, properties)
+            variants = solve_variants(run, properties, grid, runout_factory())
             t2 = time.perf_counter()
-            variants = solve_variants(events, properties, grid)
-            t3 = time.perf_counter()
             for name, seconds in (
                 ('read', t1 - t0),
-                ('detect', t2 - t1),
-                ('solve', t3 - t2),
-                ('total', t3 - t0),
+                ('variants', t2 - t1),
+                ('total', t2 - t0),
             ):
                 best[name] = min(best.get(name, math.inf), seconds)
-    assert len(events) == 1 and all(len(v.impacts) == 1 for v in variants), events
+    assert all(len(v.impacts) == 1 for v in variants), [v.impacts for v in variants]
     print(
         f'resolve of {count} recorded state samples ({options.minutes:g} min, 2 vehicles, '
         f'{RATE_HZ} Hz), 1 contact, 3 variants; best of {options.repeats}'
     )
     for name, seconds in best.items():
-        rate = count / seconds if name != 'solve' else math.nan
-        suffix = f'{rate / 1e3:9.1f} k samples/s' if name != 'solve' else '  (3 solves)'
-        print(f'  {name:<7} {seconds * 1e3:9.1f} ms {suffix}')
+        suffix = '  (3 variants: detect, solve, run-out each)' if name == 'variants' else ''
+        print(
+            f'  {name:<8} {seconds * 1e3:9.1f} ms {count / seconds / 1e3:9.1f} k samples/s{suffix}'
+        )
 
 
 if __name__ == '__main__':

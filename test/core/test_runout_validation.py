@@ -549,13 +549,15 @@ def test_a_rigid_motion_of_the_start_moves_the_rest_pose_alike(rows):
 
 
 def test_the_rigid_motion_residual_is_integration_error(monkeypatch):
-    """With the tolerances 1e-4 times tighter, a rigid motion moves the rest pose to 1e-6.
+    """With the tolerances 1e-4 times tighter, a rigid motion moves the rest pose to 1e-5 m.
 
     The previous test's disagreement (up to 1 cm at the shipped tolerances on spinning,
     steered, part-braked cars) must be integration error, not a frame dependence: it shrinks
-    with the tolerances. Two such cases (at the shipped tolerances 1.0 mm, 8e-5 rad and
-    1.3e-5 m, 1e-5 rad) agree at 1e-4 times the tolerances to 1.1e-7 m and 3e-8 rad; the
-    bound is 1e-6 m and 1e-6 rad.
+    with the tolerances. Two such cases (at the shipped tolerances 1.0 mm and 1.8e-5 m) agree
+    at 1e-2 times the tolerances to 0.3 mm and at 1e-4 times to 0.7 and 2.2 um; tighter still
+    (1e-5, 1e-6) they stay at 0.3-2 um: what is left is where the run-out is cut, the first
+    accepted step below the rest speed of 0.01 m/s, which the two frames reach at different
+    instants of the last, creeping millimetre. The bounds are 1e-5 m and 1e-6 rad.
     """
     monkeypatch.setattr(integrate, 'ATOL', integrate.ATOL * 1e-4)
     monkeypatch.setattr(integrate, 'RTOL', integrate.RTOL * 1e-4)
@@ -569,7 +571,7 @@ def test_the_rigid_motion_residual_is_integration_error(monkeypatch):
     result = run_cases(rows + [moved(row, angle, pivot, shift) for row in rows])
     for i in range(len(rows)):
         expected = rotation(angle) @ (result.rest_position_m[i] - pivot) + pivot + shift
-        assert math.dist(result.rest_position_m[len(rows) + i], expected) < 1e-6
+        assert math.dist(result.rest_position_m[len(rows) + i], expected) < 1e-5
         turned = result.rest_yaw_rad[len(rows) + i] - result.rest_yaw_rad[i] - angle
         assert abs(turned) < 1e-6
 
@@ -635,7 +637,10 @@ def test_braked_wheels_at_slip_0_15_need_more_road_than_locked_ones_until_full_s
     - μ = 0.8: θσ = 0.716, F = 0.977 μ F_z: the braked car slides 1/0.977 = 1.023 times as far;
     - μ = 0.5 (θσ = 1.15) and 0.3 (1.91): full sliding, the same distance as locked.
     The test evaluates μ_eff per case from the chassis' stiffness and loads (CG height 0, no
-    load transfer), to 0.5 %.
+    load transfer), to 0.5 %. Where the braked car fully slides it matches the locked one to
+    1e-3 of the distance: below about 1 m/s the slip floor of a turning wheel (V_SLIP, 0.865
+    m/s at s = 0.15, docs/runout.md) softens its force in the last metre: 1 cm in 68 m, 2 cm
+    in 41 m.
     """
     for friction in (0.3, 0.5, 0.8):
         properties = spinning_properties(cg_height_m=0.0, wheels=(0.15,) * 4)
@@ -654,7 +659,7 @@ def test_braked_wheels_at_slip_0_15_need_more_road_than_locked_ones_until_full_s
         else:
             assert theta_sigma > 1
             assert result.rest_position_m[1, 0] == pytest.approx(
-                result.rest_position_m[0, 0], rel=1e-4
+                result.rest_position_m[0, 0], rel=1e-3
             )
 
 

@@ -20,10 +20,15 @@ wheel of slip ratio s (:mod:`.chassis`) turns at V_r = (1 - s) u_w, so its longi
 velocity is s u_w; a locked wheel (s = 1) slides with F = mu F_z against its whole patch
 velocity. Rolling resistance f_r F_z (1 - s) opposes the wheel's rolling.
 
-Two regularisations keep the equations finite at rest (documented in docs/runout.md): |V_r|
-is taken as sqrt(V_r^2 + V_SLIP^2) with V_SLIP = 0.1 m/s, so a tyre at walking pace and below
-acts as a stiff damper rather than a division by zero, and the rolling resistance's sign
-u_w / sqrt(u_w^2 + V_ROLL^2) with V_ROLL = 0.005 m/s.
+Two regularisations keep the equations finite at rest (documented in docs/runout.md). A turning
+wheel's |V_r| is taken as sqrt(V_r^2 + ((1 - s) V_SLIP)^2), V_SLIP = 1 m/s: the quasi-steady
+brush model's lateral force follows the slip at once, which at low speed u makes the tyres a
+damper of rate sum(C) / (m u), unbounded as u -> 0 and far faster than a real tyre, whose
+force builds up over its relaxation length (about 0.5 m, so the quasi-steady model holds only
+well above sqrt(sum(C) * 0.5 m / m), some 5-7 m/s for a car); the regularisation caps that rate
+at sum(C) / (m V_SLIP) and changes the slip by under 0.5 % above 10 m/s. A locked wheel
+(s = 1) keeps pure Coulomb sliding, so a skid is exact to the stop. And the rolling
+resistance's sign is u_w / sqrt(u_w^2 + V_ROLL^2) with V_ROLL = 0.005 m/s.
 
 Normal loads: static axle loads from the CG position, split equally left and right, plus the
 quasi-static longitudinal (m h a_x / L) and lateral (m h a_y / t, shared by the axles in
@@ -42,10 +47,12 @@ import numpy as np
 from crash_analysis.core.runout.chassis import ChassisArrays, STANDARD_GRAVITY_MPS2
 
 
-V_SLIP_MPS = 0.1
+V_SLIP_MPS = 1.0
+V_LOCKED_MPS = 0.1
 V_ROLL_MPS = 0.005
 LOAD_PASSES = 3
 TINY_LOAD_N = 1e-300  # a lifted wheel's mu F_z: x = inf, no force
+TINY_SPEED_MPS = 1e-300  # a locked wheel's |V_r|
 X, Y, YAW, VX, VY, OMEGA, PATH, WORK = range(8)
 STATE_SIZE = 8
 
@@ -59,6 +66,7 @@ class WheelSet:
     cos_steer: np.ndarray
     sin_steer: np.ndarray
     brake: np.ndarray
+    slip_floor_mps: np.ndarray  # (1 - brake) V_SLIP_MPS + brake V_LOCKED_MPS
     static_load_n: np.ndarray
     stiffness_n_per_rad: np.ndarray  # (N, 1)
     friction: np.ndarray  # (N, 1)
@@ -94,6 +102,7 @@ class WheelSet:
             cos_steer=np.cos(steer),
             sin_steer=np.sin(steer),
             brake=chassis.brake.copy(),
+            slip_floor_mps=(1.0 - chassis.brake) * V_SLIP_MPS + chassis.brake * V_LOCKED_MPS,
             static_load_n=static,
             stiffness_n_per_rad=chassis.cornering_stiffness_n_per_rad[:, None],
             friction=chassis.friction[:, None],
@@ -143,7 +152,12 @@ def theoretical_slip(motion: PatchMotion, wheels: WheelSet) -> np.ndarray:
     """Return each tyre's combined theoretical slip |V_s| / |V_r| (regularised), (N, 4)."""
     slip_u = wheels.brake * motion.wheel_u
     rolling = (1.0 - wheels.brake) * motion.wheel_u
-    return np.asarray(np.hypot(slip_u, motion.wheel_v) / np.sqrt(rolling**2 + V_SLIP_MPS**2))
+    floor = wheels.slip_floor_mps
+    rolling_speed = np.sqrt(rolling * rolling + floor * floor)
+    slip_speed = np.hypot(slip_u, motion.wheel_v)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        slip = np.where(rolling_speed > 0.0, slip_speed / rolling_speed, np.inf)
+    return np.asarray(np.where(slip_speed > 0.0, slip, 0.0))
 
 
 def full_sliding_slip(wheels: WheelSet) -> np.ndarray:
@@ -184,7 +198,10 @@ def derivative(state: np.ndarray, wheels: WheelSet) -> np.ndarray:
     # F / |V_s| = q g(x), q = C / (3 |V_r|), x = theta sigma = q |V_s| / (mu F_z), g = 3 - 3x + x^2
     # while part of the patch adheres (x < 1) and 1 / x once all of it slides: continuous at
     # x = 1, finite as |V_s| -> 0, and zero for a lifted wheel (F_z = 0, x = inf).
-    q = wheels.stiffness_n_per_rad / (3.0 * np.sqrt(rolling * rolling + V_SLIP_MPS**2))
+    floor = wheels.slip_floor_mps
+    rolling_speed = np.sqrt(rolling * rolling + floor * floor)
+    # A locked wheel (V_r = 0) gets a huge q: it slides in full (x >> 1) at any slip.
+    q = wheels.stiffness_n_per_rad / (3.0 * np.maximum(rolling_speed, TINY_SPEED_MPS))
     q_slip = q * slip_speed
     resistance = (
         wheels.rolling_resistance
