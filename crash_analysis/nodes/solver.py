@@ -73,10 +73,9 @@ from crash_analysis.ros.topics import (
     post_impact_topic,
     properties_topic,
 )
-from crash_analysis.viz.live_impact import marker_from_solved
+from crash_analysis.viz.live_impact import impact_report, marker_from_solved
 
 
-NS_PER_S = 1_000_000_000
 STOP_POLL_S = 0.1  # the spin loop looks at the stop flag this often
 DEFER_REPORT_S = 0.02  # an impact's log line and live view, after its result
 LOG_THROTTLE_S = 5.0
@@ -452,15 +451,11 @@ class SolverNode(Node):
         self._report_timer.cancel()
         reports, self._reports = self._reports, []
         for impact_index, solved in reports:
-            result, event = solved.result, solved.event
-            self.get_logger().info(
-                f'impact {impact_index}: {event.vehicle_ids[0]} / {event.vehicle_ids[1]} at '
-                f'{event.stamp_ns / NS_PER_S:.6f} s, {result.regime}, impulse '
-                f'{math.hypot(*result.impulse_ns):.1f} N*s, '
-                f'dissipated {result.energy.dissipated_j:.0f} J'
-            )
+            # An impact is news, not a warning: INFO, key numbers first, the whole report.
+            marker = marker_from_solved(solved)
+            self.get_logger().info('; '.join(impact_report(marker, impact_index)))
             if self._live_view is not None:
-                self._live_view.log_impact(marker_from_solved(solved))
+                self._live_view.log_impact(marker)
 
     def _on_solve_request(
         self, request: SolveImpact.Request, response: SolveImpact.Response

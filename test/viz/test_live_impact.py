@@ -1,8 +1,9 @@
-"""The live view's marker of a solved impact equals the marker decoded from its ROS message."""
+"""The live view's marker of a solved impact equals the decoded message's; the impact report."""
 
 import dataclasses
 import math
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from crash_analysis.core.impact import ImpactSettings
 from crash_analysis.core.pipeline import solve_contact, SolvedImpact
 from crash_analysis.core.vehicle import VehicleProperties
 from crash_analysis.ros.conversion import impact_msg_from_solved
-from crash_analysis.viz.live_impact import marker_from_solved
+from crash_analysis.viz.live_impact import impact_report, marker_from_solved, stamp_text
 from crash_analysis.viz.run_data import impact_from_message, ImpactMarker
 
 
@@ -93,3 +94,56 @@ def test_a_barrier_has_no_pdof_in_both_markers():
     live = marker_from_solved(solved)
     _assert_markers_equal(live, impact_from_message(msg))
     assert math.isnan(live.pdof_deg[1]) and not math.isnan(live.pdof_deg[0])
+
+
+def test_the_impact_report_puts_the_key_numbers_first_in_km_h():
+    solved = _paper_crash(ImpactSettings(model='kudlich_slibar', restitution=0.1, friction=0.3))
+    case = yaml.safe_load(PAPER_CASE.read_text())
+    masses = [v['mass_kg'] for v in case['vehicles']]
+    inertias = [v['yaw_inertia_kg_m2'] for v in case['vehicles']]
+    before, after = solved.event.states, solved.post_impact_states()
+    # Independent of the marker: delta-V from the states' velocities, P from vehicle 2's
+    # momentum change (P = m2 dv2), energy from the kinetic energies.
+    dv_kmh = [
+        math.dist(b.velocity_mps, a.velocity_mps) * 3.6 for b, a in zip(before, after, strict=True)
+    ]
+    p_kns = masses[1] * math.dist(before[1].velocity_mps, after[1].velocity_mps) / 1e3
+
+    def kinetic_j(states):
+        return sum(
+            0.5 * m * math.hypot(*s.velocity_mps) ** 2 + 0.5 * i * s.yaw_rate_rad_s**2
+            for s, m, i in zip(states, masses, inertias, strict=True)
+        )
+
+    e_kj = (kinetic_j(before) - kinetic_j(after)) / 1e3
+    headline, model, post = impact_report(marker_from_solved(solved), 2)
+    assert headline.startswith(
+        f'impact 2 audi-mazda at 12.346 s: delta-V {dv_kmh[0]:.1f} / {dv_kmh[1]:.1f} km/h, '
+        f'P {p_kns:.1f} kN*s, PDOF '
+    ), headline
+    assert headline.endswith(f' deg, E {e_kj:.1f} kJ'), headline
+    assert len(headline) < 110  # one line of the viewer's event log, never cut
+    assert model.startswith('kudlich_slibar (') and 'e = 0.1:' in model
+    speeds_kmh = [math.hypot(*s.velocity_mps) * 3.6 for s in after]
+    assert post == (
+        f'after: audi {speeds_kmh[0]:.1f} km/h, {after[0].yaw_rate_rad_s:.2f} rad/s; '
+        f'mazda {speeds_kmh[1]:.1f} km/h, {after[1].yaw_rate_rad_s:.2f} rad/s'
+    )
+
+
+def test_a_barrier_has_a_dash_for_its_pdof_in_the_report():
+    solved = _paper_crash(ImpactSettings(model='smooth', restitution=0.1), barrier=True)
+    headline, _, _ = impact_report(marker_from_solved(solved), 0)
+    assert re.search(r'PDOF \d+ / - deg', headline), headline
+
+
+@pytest.mark.parametrize(
+    ('stamp_ns', 'text'),
+    [
+        (1_403_699_000, '1.404 s'),
+        (0, '0.000 s'),
+        (1_765_000_001_500_000_000, '2025-12-06T05:46:41.500Z'),
+    ],
+)
+def test_stamps_read_as_simulation_seconds_or_as_utc_wall_clock(stamp_ns, text):
+    assert stamp_text(stamp_ns) == text

@@ -65,6 +65,13 @@ def test_viewer_renders_vehicles_in_their_colours(tmp_path, env):
     assert n_audi > 2000 and n_mazda > 2000, (n_audi, n_mazda)
     # The impulse arrow is drawn in its own colour.
     assert pixels_near(scene, rl.IMPULSE_COLOR) > 300
+    # The outlines at contact, in their own lighter colours.
+    for index in (0, 1):
+        assert pixels_near(scene, rl.contact_color(rl.vehicle_color(index)), tol=12) > 1000
+    # The grid's major lines: light grey hairlines over the dark background, across the scene.
+    grey = np.all(np.abs(scene[..., :3].astype(int) - scene[..., :1]) < 6, axis=-1)
+    lit = grey & (scene[..., 0] > 60) & (scene[..., 0] < 120)
+    assert np.count_nonzero(lit.mean(axis=0) > 0.8) >= 4  # whole-height vertical lines
     # The plots on the right carry both vehicles' series.
     plots = image[: int(0.78 * image.shape[0]), int(0.62 * image.shape[1]) :]
     assert pixels_near(plots, audi) > 500 and pixels_near(plots, mazda) > 500
@@ -98,8 +105,7 @@ def test_view_command_screenshot_of_a_comparison(tmp_path, env, monkeypatch):
     image = load(png)
     assert image.shape[:2] in ((720, 1280), (1440, 2560))
     scene = scene_region(image)
-    # Three shades per vehicle (brightest for the first run) in the overlay.
-    for index in (0, 1):
-        for shade in rl.run_shades(3):
-            color = rl.vehicle_color(index, shade=shade)
-            assert pixels_near(scene, color, tol=12) > 100, (index, shade)
+    # Each run in its own hue family, a shade per vehicle, in the overlay.
+    for run_index in range(3):
+        for vehicle_index, color in enumerate(rl.run_colors(run_index, 2)):
+            assert pixels_near(scene, color, tol=12) > 100, (run_index, vehicle_index)
