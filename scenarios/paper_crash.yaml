@@ -25,8 +25,10 @@
 # the CG estimate above (0.47 * 2.944 m, 0.42 * 2.675 m); with cg_to_front_m it puts the front
 # axle 0.946 m and 0.926 m behind the front bumpers (the cars' front overhangs are about
 # 0.9-1.0 m). CG heights are the paper's, for the laden cars (Sec. 2, after its ref. [13]).
-# The paper says nothing of braking or steering after the impact: the wheels roll freely
-# (the default) and are not steered; tyre cornering stiffness is the model's default.
+# The paper says nothing of braking or steering after the impact. Assumed here: both drivers
+# brake hard (wheels: braked, slip 0.15 on all four, as an ABS holds them) and do not steer;
+# with free-rolling wheels (wheels: rolling) the cars would coast on rolling resistance for
+# about 40 s and 100 m. Tyre cornering stiffness is the model's default.
 name: paper_crash
 description: Zalewski, oblique frontal crash, Audi A8 (2300 kg) vs Mazda 6 (1750 kg)
 world_frame: map
@@ -47,6 +49,7 @@ vehicles:
     cg_to_front_axle_m: 1.384
     track_m: 1.629
     cg_height_m: 0.558
+    wheels: braked
     position_m: [-8.5179, 0.1429]
     yaw_deg: -22.1055
     speed_kmh: 54.0
@@ -62,6 +65,7 @@ vehicles:
     cg_to_front_axle_m: 1.124
     track_m: 1.540
     cg_height_m: 0.573
+    wheels: braked
     position_m: [6.6684, 1.5631]
     yaw_deg: 168.1619
     speed_kmh: 43.0
