@@ -95,6 +95,7 @@ class ScenarioPlayer(Node):
             for v in scenario.vehicles
         }
         self._runouts: dict[str, RunOut | TyreRunOut] = {}
+        self._received: list[int] = []  # stamps of the post-impact states taken
         # Pairs whose footprints touch, and the stamp of the sample before the contact began.
         self._contacts: dict[tuple[str, str], int] = {}
         self._solver_silent = False  # a wait for a verdict went unanswered: wait no more
@@ -137,6 +138,7 @@ class ScenarioPlayer(Node):
             self.get_logger().error(f'vehicle {vehicle_id!r}: no run-out: {error}')
             return
         self._runouts[vehicle_id] = runout
+        self._received.append(sample.stamp_ns)
         rest = runout.state_at(runout.rest_ns)
         self.get_logger().info(
             f'vehicle {vehicle_id!r}: post-impact state at {sample.stamp_ns / NS_PER_S:.6f} s; '
@@ -220,9 +222,14 @@ class ScenarioPlayer(Node):
     ) -> None:
         if self._solver_silent:
             return
+        # The wait is for the solver: a post-impact state that arrives (and the run-out the
+        # player computes from it, which may take a moment) restarts it.
         deadline = time.monotonic() + self._impact_wait_s
         while time.monotonic() < deadline and self._overlapping_unresolved(states):
+            received = len(self._received)
             executor.spin_once(timeout_sec=0.01)
+            if len(self._received) != received:
+                deadline = time.monotonic() + self._impact_wait_s
         if self._overlapping_unresolved(states):
             self._solver_silent = True
             stamp_s = next(iter(states.values())).stamp_ns / NS_PER_S

@@ -65,6 +65,9 @@ def test_main_job_prints_the_comparison_and_writes_mcap_and_rrd(run):
     assert '1 impact result(s)' in stdout
     assert 'normal 18.00 deg' in stdout
     assert 'paper T1' in stdout and 'paper T2' in stdout
+    assert 'rest positions (tyres run-out, road friction 0.8' in stdout
+    rest = stdout.split('rest positions', 1)[1].splitlines()
+    assert [line.split()[0] for line in rest[2:4]] == ['audi', 'mazda']
     rrd = mcap.with_suffix('.rrd')
     assert rrd.is_file()
     assert f'rerun {rrd}' in stdout
