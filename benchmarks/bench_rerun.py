@@ -48,9 +48,11 @@ from run_fixtures import (  # noqa: E402
 )
 
 from crash_analysis.bag.writer import BagWriter  # noqa: E402
+from crash_analysis.core.units import KMH_PER_MPS  # noqa: E402
 from crash_analysis.ros.cdr import compile_serializer  # noqa: E402
 from crash_analysis.viz import rerun_logger as rl  # noqa: E402
 from crash_analysis.viz.run_data import footprint_corners_m, run_from_recording  # noqa: E402
+from crash_analysis.viz.run_drawing import PLOTS_PREFIX  # noqa: E402
 
 
 _SERIALIZE_STATE = compile_serializer(VehicleState)
@@ -143,8 +145,9 @@ def per_row(run, frames: int, path: Path) -> float:
     t0 = time.perf_counter()
     for track in run.tracks:
         corners = footprint_corners_m(track)
-        speed = track.speed_mps
-        base = f'/vehicles/{track.vehicle_id}'
+        speed_kmh = track.speed_mps * KMH_PER_MPS
+        vid = track.vehicle_id
+        base = f'/vehicles/{vid}'
         for i in range(min(frames, track.stamp_ns.shape[0])):
             ns = int(track.stamp_ns[i])
             rec.set_time('ros2_timestamp', timestamp=np.datetime64(ns, 'ns'))
@@ -155,11 +158,11 @@ def per_row(run, frames: int, path: Path) -> float:
                 f'{base}/velocity',
                 rr.Arrows2D(origins=[track.position_m[i]], vectors=[track.velocity_mps[i] * 0.2]),
             )
-            rec.log(f'/plots/speed/{track.vehicle_id}', rr.Scalars(float(speed[i])))
+            rec.log(f'{PLOTS_PREFIX}/speed_kmh/{vid}', rr.Scalars(float(speed_kmh[i])))
             rec.log(
-                f'/plots/yaw_rate/{track.vehicle_id}', rr.Scalars(float(track.yaw_rate_rad_s[i]))
+                f'{PLOTS_PREFIX}/yaw_rate_rad_s/{vid}', rr.Scalars(float(track.yaw_rate_rad_s[i]))
             )
-            rec.log(f'/plots/delta_v/{track.vehicle_id}', rr.Scalars(0.0))
+            rec.log(f'{PLOTS_PREFIX}/delta_v_kmh/{vid}', rr.Scalars(0.0))
     rec.flush()
     rec.disconnect()
     return time.perf_counter() - t0

@@ -9,6 +9,7 @@ import argparse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import datetime
+import json
 import math
 import os
 import pathlib
@@ -26,17 +27,17 @@ from crash_analysis.core.errors import CommandError, print_error, program, run_c
 from crash_analysis.core.impact import ImpactSettings, paper
 from crash_analysis.core.pipeline import solve_contact
 from crash_analysis.core.runout import runout_for, TyreRunOut
+from crash_analysis.core.units import KMH_PER_MPS
 from crash_analysis.nodes.impact_collector import ImpactCollector
 from crash_analysis.ros.conversion import contact_event_from_impact_msg
 from crash_analysis.ros.domain import DomainLease, explicit_domain_id, lease_domain
 from crash_analysis.ros.topics import IMPACTS_TOPIC
 from crash_analysis.viz.rerun_logger import save_rrd
-from crash_analysis.viz.run_data import run_from_recording
+from crash_analysis.viz.run_data import run_from_recording, RunOutSettings
 
 
 NS_PER_S = 1_000_000_000
 W = 16  # column width of the comparison table
-KMH_PER_MPS = 3.6
 SHUTDOWN_TIMEOUT_S = 15.0
 DOMAIN_ID_RANGE = range(0, 233)  # rmw's limit, as ROS_DOMAIN_ID is checked
 
@@ -363,6 +364,9 @@ def _run_on(
             env=env,
         )
         if not options.no_record:
+            # The run's own record of what moved the vehicles after an impact: view draws the
+            # tyre marks on that road, resolve re-simulates with it by default.
+            runout = RunOutSettings.of_scenario(load_scenario(scenario)).parameters()
             processes['recorder'] = subprocess.Popen(
                 [
                     str(_installed('recorder')),
@@ -370,6 +374,11 @@ def _run_on(
                     str(mcap_path),
                     '--parameters-from',
                     'solver',
+                    *(
+                        arg
+                        for name, value in runout.items()
+                        for arg in ('--param', f'{name}={json.dumps(value)}')
+                    ),
                 ],
                 env=env,
             )

@@ -7,7 +7,8 @@ a comparison table (stdout, CSV and JSON) and one MCAP per variant. No ROS graph
 
 Each variant is re-simulated from its first impact on (core.pipeline.resimulate): the vehicles
 of an impact move from the variant's post-impact states by the run-out model (`--runout-model`,
-the tyre model by default) at the recorded stamps, and the contact detector runs over that
+`--runout-friction`, `--rolling-resistance`; by default the run-out the recording names, else the
+tyre model on friction 0.8) at the recorded stamps, and the contact detector runs over that
 motion, so an impact of the re-simulated run-out (a secondary impact) is found, solved and
 recorded too. In a variant's MCAP the states before a vehicle's first impact are the recorded
 ones (bytes copied); after it, its re-simulated run-out, continued past the recording's end at
@@ -38,19 +39,24 @@ from crash_analysis.core.parameters import (
     detector_options_from,
     impact_settings_from,
     NODE_PARAMETERS,
-    VEHICLE_PARAMETERS,
-    vehicle_properties_from,
 )
 from crash_analysis.core.pipeline import resimulate, Resimulation, RunOutFactory, SolvedImpact
 from crash_analysis.core.runout import DEFAULT_MAX_TIME_S, Road, runout_for, RUNOUT_MODELS
+from crash_analysis.core.units import KMH_PER_MPS
 from crash_analysis.core.vehicle import VehicleProperties
 from crash_analysis.ros.cdr import compile_flat_deserializer, compile_serializer
 from crash_analysis.ros.conversion import impact_msg_from_solved, state_msg_from_sample
 from crash_analysis.ros.topics import IMPACTS_TOPIC
-from crash_analysis.viz.run_data import IMPACT_TYPE, run_from_recording, RunData, STATE_TYPE
+from crash_analysis.viz.run_data import (
+    IMPACT_TYPE,
+    properties_from_track,
+    run_from_recording,
+    RunData,
+    RunOutSettings,
+    STATE_TYPE,
+)
 
 
-KMH_PER_MPS = 3.6
 # Which options of the command each model uses (core.impact); the others are not multiplied.
 FRICTION_MODELS = frozenset(m for m, used in MODEL_SETTINGS.items() if 'friction' in used)
 IMPULSE_RATIO_MODELS = frozenset(
@@ -126,38 +132,14 @@ def properties_of(run: RunData) -> dict[str, VehicleProperties]:
     """Return each recorded vehicle's properties; raises ValueError naming one that has none."""
     properties = {}
     for track in run.tracks:
-        if math.isnan(track.mass_kg) or math.isnan(track.yaw_inertia_kg_m2):
-            values = {
-                spec.name: run.parameters.get(
-                    f'vehicles.{track.vehicle_id}.{spec.name}', spec.default
-                )
-                for spec in VEHICLE_PARAMETERS
-            }
-            recorded = vehicle_properties_from(track.vehicle_id, values)
-            if recorded is not None:
-                properties[track.vehicle_id] = recorded
-                continue
+        recorded = properties_from_track(track, run.parameters)
+        if recorded is None:
             raise ValueError(
                 f'vehicle {track.vehicle_id!r}: the recording has no properties '
                 f'(mass, yaw inertia) for it on /vehicles/{track.vehicle_id}/'
                 'properties'
             )
-        properties[track.vehicle_id] = VehicleProperties(
-            vehicle_id=track.vehicle_id,
-            mass_kg=float(track.mass_kg),
-            yaw_inertia_kg_m2=float(track.yaw_inertia_kg_m2),
-            length_m=float(track.length_m),
-            width_m=float(track.width_m),
-            cg_to_front_m=track.cg_to_front_m,
-            cg_to_left_m=track.cg_to_left_m,
-            wheelbase_m=track.wheelbase_m,
-            cg_to_front_axle_m=track.cg_to_front_axle_m,
-            track_m=track.track_m,
-            cg_height_m=track.cg_height_m,
-            tyre_cornering_stiffness_n_per_rad=track.tyre_cornering_stiffness_n_per_rad,
-            wheels=track.wheels,
-            steer_rad=track.steer_rad,
-        )
+        properties[track.vehicle_id] = recorded
     return properties
 
 
@@ -322,11 +304,13 @@ def write_variant_recording(
     world_frame: str,
     run: RunData,
     note: str,
+    runout: RunOutSettings,
 ) -> None:
     """Write a variant's run: recorded inputs up to each vehicle's first impact, then its motion.
 
     Only VehicleState inputs are re-simulated; Odometry inputs are copied as recorded. States
-    sampled past the recording's end (the run-out continued to rest) are appended.
+    sampled past the recording's end (the run-out continued to rest) are appended. The
+    parameter record holds the variant's impact settings and the `runout` that moved it.
     """
     info = recording_info(source)
     schemas = schema_texts(source)
@@ -390,6 +374,7 @@ def write_variant_recording(
             'restitution': settings.restitution,
             'friction': settings.friction,
         }
+        recorded |= runout.parameters()
         if settings.impulse_ratio_of_critical is not None:  # a model without ratios keeps them
             recorded |= {
                 'impulse_ratio': settings.impulse_ratio_of_critical,
@@ -424,6 +409,21 @@ def recorded_values(run: RunData) -> dict[str, Any]:
         if 'restitution' in run.properties:
             values['restitution'] = float(run.properties['restitution'])
     return values
+
+
+def runout_settings(options: argparse.Namespace, recorded: RunOutSettings) -> RunOutSettings:
+    """Return the run-out of the variants: the options given, else the recording's settings."""
+    road = Road(
+        recorded.road.friction if options.runout_friction is None else options.runout_friction,
+        recorded.road.rolling_resistance
+        if options.rolling_resistance is None
+        else options.rolling_resistance,
+    )
+    return RunOutSettings(
+        model=options.runout_model or recorded.model,
+        road=road,
+        max_time_s=recorded.max_time_s,
+    )
 
 
 def settings_grid(options: argparse.Namespace, values: dict[str, Any]) -> list[ImpactSettings]:
@@ -529,25 +529,27 @@ def _parser() -> argparse.ArgumentParser:
         help='brach only: |Pt/Pn| as a fraction >= 0 of the critical ratio mu0 '
         '(default: the recorded ratio)',
     )
+    defaults = RunOutSettings()
     parser.add_argument(
         '--runout-friction',
         type=_positive,
-        default=0.8,
-        help='tyre-road friction of the re-simulated run-out (default 0.8)',
+        default=None,
+        help='tyre-road friction of the re-simulated run-out (default: the recorded one, '
+        f'else {defaults.road.friction:g})',
     )
     parser.add_argument(
         '--runout-model',
         choices=RUNOUT_MODELS,
-        default='tyres',
-        help='run-out model after an impact: the vehicle on its tyres (default) or the simple '
-        'Coulomb slide of the CG',
+        default=None,
+        help='run-out model after an impact: the vehicle on its tyres or the simple Coulomb '
+        f'slide of the CG (default: the recorded one, else {defaults.model})',
     )
     parser.add_argument(
         '--rolling-resistance',
         type=_non_negative,
-        default=Road().rolling_resistance,
-        help='tyres model: rolling-resistance coefficient '
-        f'(default {Road().rolling_resistance:g})',
+        default=None,
+        help='tyres model: rolling-resistance coefficient (default: the recorded one, else '
+        f'{defaults.road.rolling_resistance:g})',
     )
     parser.add_argument(
         '--out',
@@ -603,10 +605,12 @@ def _resolve(options: argparse.Namespace) -> int:
     properties = properties_of(run)
     values = recorded_values(run)
     grid = settings_grid(options, values)
+    runout = runout_settings(options, run.runout)
     runout_of = runout_factory(
-        options.runout_model,
-        friction=options.runout_friction,
-        rolling_resistance=options.rolling_resistance,
+        runout.model,
+        friction=runout.road.friction,
+        rolling_resistance=runout.road.rolling_resistance,
+        max_time_s=runout.max_time_s,
     )
     variants = solve_variants(run, properties, grid, runout_of, **detector_options_from(values))
     if not any(v.impacts or v.errors for v in variants):
@@ -661,12 +665,13 @@ def _resolve(options: argparse.Namespace) -> int:
                 world_frame=frame,
                 run=run,
                 note=f'states after each impact re-simulated: run-out model '
-                f'{options.runout_model}, road friction {options.runout_friction:g}'
+                f'{runout.model}, road friction {runout.road.friction:g}'
                 + (
-                    f', rolling resistance {options.rolling_resistance:g}'
-                    if options.runout_model == 'tyres'
+                    f', rolling resistance {runout.road.rolling_resistance:g}'
+                    if runout.model == 'tyres'
                     else ''
                 ),
+                runout=runout,
             )
         except BaseException:
             target.unlink(missing_ok=True)
@@ -682,7 +687,7 @@ def _resolve(options: argparse.Namespace) -> int:
     counts = sorted({len(v.impacts) for v in variants})
     print(
         f'{recording}: {"/".join(map(str, counts))} impact(s), {len(variants)} variant(s), '
-        f'run-out model {options.runout_model}\n'
+        f'run-out model {runout.model}\n'
     )
     print(format_table(rows))
     print()

@@ -8,6 +8,7 @@ arguments, the checks on its outputs, display detection and starting the viewer.
 import argparse
 from collections.abc import Iterator, Mapping, Sequence
 import contextlib
+import dataclasses
 import ipaddress
 import os
 from pathlib import Path
@@ -212,15 +213,12 @@ def _read_runs(files: Sequence[Path]) -> list[RunData]:
         except (RecordingError, ValueError, OSError) as exc:
             raise CommandError(f'cannot read {f}: {exc}') from None
     runs = [
-        RunData(name, r.start_ns, r.tracks, r.impacts, r.properties)
+        dataclasses.replace(r, name=name)
         for name, r in zip(short_run_names([r.name for r in runs]), runs, strict=True)
     ]
     stems = [entity_key(r.name) for r in runs]
     if len(set(stems)) != len(stems):
-        runs = [
-            RunData(f'{r.name}_{k}', r.start_ns, r.tracks, r.impacts, r.properties)
-            for k, r in enumerate(runs)
-        ]
+        runs = [dataclasses.replace(r, name=f'{r.name}_{k}') for k, r in enumerate(runs)]
     return runs
 
 

@@ -8,10 +8,10 @@ from typing import Any
 
 from crash_analysis.core.contact import StateSample
 from crash_analysis.core.runout import DEFAULT_MAX_TIME_S, Road, RUNOUT_MODELS
+from crash_analysis.core.units import KMH_PER_MPS
 from crash_analysis.core.vehicle import VehicleProperties, wheel_brake_fractions
 
 
-KMH_PER_MPS = 3.6
 SCENARIO_KEYS = frozenset(
     {'name', 'description', 'world_frame', 'sample_rate_hz', 'duration_s', 'runout', 'vehicles'}
 )

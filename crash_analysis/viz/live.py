@@ -11,27 +11,11 @@ import uuid
 import numpy as np
 import rerun as rr
 
-from crash_analysis.viz.live_impact import KMH_PER_MPS
+from crash_analysis.core.units import KMH_PER_MPS
 from crash_analysis.viz.rerun_logger import (
-    contact_color,
-    contact_outlines_m,
     default_blueprint,
-    DEFAULT_SCENE_BOUNDS_M,
-    entity_key,
-    impact_lines,
-    IMPACTS_PATH,
-    impulse_label,
-    impulse_label_anchor_m,
-    log_impact_instants,
-    log_impact_marks,
     new_stream,
-    PLOTS,
-    PLOTS_PREFIX,
-    RecordingStyle,
-    RunLook,
     SCENE_ROOTS,
-    set_time,
-    value_range,
     vehicle_color,
     Y_UP,
 )
@@ -41,6 +25,24 @@ from crash_analysis.viz.run_data import (
     footprint_corners_m,
     ImpactMarker,
     VehicleTrack,
+)
+from crash_analysis.viz.run_drawing import (
+    contact_color,
+    contact_outlines_m,
+    DEFAULT_SCENE_BOUNDS_M,
+    entity_key,
+    impact_lines,
+    IMPACTS_PATH,
+    impulse_label,
+    impulse_label_anchor_m,
+    log_impact_instants,
+    log_impact_marks,
+    PLOTS,
+    PLOTS_PREFIX,
+    RecordingStyle,
+    RunLook,
+    set_time,
+    value_range,
 )
 from crash_analysis.viz.scene import (
     below_outline_m,

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from crash_analysis.core.pipeline import SolvedImpact
+from crash_analysis.core.units import KMH_PER_MPS
 from crash_analysis.viz.run_data import ImpactMarker
 
 
@@ -43,7 +44,6 @@ def marker_from_solved(solved: SolvedImpact) -> ImpactMarker:
     )
 
 
-KMH_PER_MPS = 3.6
 # Stamps from this on are read as wall-clock time (after 1973) and written as UTC; smaller
 # ones are a simulation clock's seconds.
 WALL_CLOCK_FROM_NS = 100_000_000 * 1_000_000_000

@@ -6,7 +6,8 @@ parameter record (`vehicles.<id>.topic`, `vehicles.<id>.input`) and the channels
 (VehicleState, nav_msgs/Odometry, VehicleProperties, ImpactResult), not the default names.
 VehicleProperties messages are decoded by the layout their recorded schema declares, so a run
 recorded before the chassis fields were appended still reads (those fields then take their
-defaults).
+defaults). The run-out the vehicles moved by after an impact is the recording's `runout.*`
+parameters (`RunOutSettings`, core.runout's defaults where absent).
 """
 
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -20,7 +21,8 @@ import re
 import struct
 from typing import Any
 
-from crash_analysis_msgs.msg import ImpactResult, VehicleProperties, VehicleState
+from crash_analysis_msgs.msg import ImpactResult, VehicleState
+from crash_analysis_msgs.msg import VehicleProperties as VehiclePropertiesMsg
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Schema
@@ -33,7 +35,14 @@ from crash_analysis.bag.reader import recording_info
 from crash_analysis.bag.schemas import DEFINITION_DELIMITER
 from crash_analysis.bag.writer import PARAMETERS_METADATA_NAME, SCHEMA_ENCODING
 from crash_analysis.core.contact import Footprint
-from crash_analysis.core.parameters import NODE_PARAMETERS, VEHICLE_PARAMETERS
+from crash_analysis.core.parameters import (
+    NODE_PARAMETERS,
+    VEHICLE_PARAMETERS,
+    vehicle_properties_from,
+)
+from crash_analysis.core.runout import DEFAULT_MAX_TIME_S, Road, RUNOUT_MODELS
+from crash_analysis.core.scenario import runout_from_spec, RUNOUT_KEYS, Scenario
+from crash_analysis.core.vehicle import VehicleProperties
 from crash_analysis.ros.cdr import (
     compile_deserializer,
     compile_flat_deserializer,
@@ -51,6 +60,9 @@ IMPACT_TYPE = 'crash_analysis_msgs/msg/ImpactResult'
 _INPUT_KINDS = {'state': STATE_TYPE, 'odom': ODOMETRY_TYPE}
 _NODE_NAMES = frozenset(spec.name for spec in NODE_PARAMETERS)
 _VEHICLE_NAMES = frozenset(spec.name for spec in VEHICLE_PARAMETERS)
+# The run-out settings in the `crash_analysis/parameters` record: `runout.<key>` for the keys of a
+# scenario's `runout` mapping (the main job passes them to the recorder, resolve writes its own).
+RUNOUT_PREFIX = 'runout.'
 _VEHICLE_KEY = re.compile(r'^(?:.+\.)?vehicles\.(?P<vehicle_id>[^.]+)\.(?P<name>[^.]+)$')
 
 # VehicleTrack's optional chassis values (None = the run-out model's default).
@@ -189,8 +201,44 @@ class ImpactMarker:
 
 
 @dataclass(frozen=True)
+class RunOutSettings:
+    """The run-out a run's vehicles moved by after an impact: model, road and time limit."""
+
+    model: str = RUNOUT_MODELS[0]
+    road: Road = field(default_factory=Road)
+    max_time_s: float = DEFAULT_MAX_TIME_S
+
+    def __post_init__(self) -> None:
+        if self.model not in RUNOUT_MODELS:
+            raise ValueError(
+                f'run-out model must be one of {", ".join(RUNOUT_MODELS)}, got {self.model!r}'
+            )
+        if not (math.isfinite(self.max_time_s) and self.max_time_s > 0.0):
+            raise ValueError(f'run-out max_time_s must be > 0, got {self.max_time_s!r}')
+
+    @classmethod
+    def of_scenario(cls, scenario: Scenario) -> 'RunOutSettings':
+        """Return the run-out settings a scenario plays with."""
+        return cls(
+            model=scenario.runout_model,
+            road=Road(scenario.runout_friction, scenario.rolling_resistance),
+            max_time_s=scenario.runout_max_time_s,
+        )
+
+    def parameters(self) -> dict[str, Any]:
+        """Return the settings as recorded: `runout.model`, `runout.friction`, ... (typed)."""
+        values = {
+            'model': self.model,
+            'friction': self.road.friction,
+            'rolling_resistance': self.road.rolling_resistance,
+            'max_time_s': self.max_time_s,
+        }
+        return {f'{RUNOUT_PREFIX}{key}': values[key] for key in sorted(RUNOUT_KEYS)}
+
+
+@dataclass(frozen=True)
 class RunData:
-    """A whole run: tracks in a stable order, impacts by time, and its parameters."""
+    """A whole run: tracks in a stable order, impacts by time, its parameters and run-out."""
 
     name: str
     start_ns: int  # the run's time origin (earliest state stamp), for the sim_time timeline
@@ -200,6 +248,7 @@ class RunData:
     parameters: Mapping[str, Any] = field(default_factory=dict)  # solver parameters recorded
     input_topics: Mapping[str, str] = field(default_factory=dict)  # vehicle id -> input topic
     impacts_topics: tuple[str, ...] = ()
+    runout: RunOutSettings = field(default_factory=RunOutSettings)
 
     def track(self, vehicle_id: str) -> VehicleTrack:
         """Return the track of `vehicle_id`; raise KeyError naming the known ids."""
@@ -278,10 +327,13 @@ def recorded_parameters(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, 
 
     The recorder stores each value as JSON under the parameter's name, prefixed with the node's
     name when it fetched them (`solver.friction`); the prefix is dropped for the names the
-    solver declares (core.parameters), other keys are ignored.
+    solver declares (core.parameters), other keys are ignored, and so are the run-out's
+    (`runout.friction` is the road's, not the solver's `friction`: see `recorded_runout`).
     """
     out: dict[str, Any] = {}
     for key, text in metadata.get(PARAMETERS_METADATA_NAME, {}).items():
+        if key.startswith(RUNOUT_PREFIX):
+            continue
         match = _VEHICLE_KEY.match(key)
         if match and match['name'] in _VEHICLE_NAMES:
             name = f'vehicles.{match["vehicle_id"]}.{match["name"]}'
@@ -294,6 +346,64 @@ def recorded_parameters(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, 
         except ValueError:
             out[name] = text
     return out
+
+
+def recorded_runout(metadata: Mapping[str, Mapping[str, str]]) -> RunOutSettings:
+    """Return the run-out settings of a run's `crash_analysis/parameters` record.
+
+    The keys are `runout.model`, `runout.friction`, `runout.rolling_resistance` and
+    `runout.max_time_s` (JSON values); an absent one takes core.runout's default. Raises
+    ValueError naming a bad value.
+    """
+    record = metadata.get(PARAMETERS_METADATA_NAME, {})
+    spec: dict[str, Any] = {}
+    for key in RUNOUT_KEYS:
+        text = record.get(f'{RUNOUT_PREFIX}{key}')
+        if text is None:
+            continue
+        try:
+            spec[key] = json.loads(text)
+        except ValueError:
+            spec[key] = text
+    values = runout_from_spec(spec)
+    return RunOutSettings(
+        model=values['model'],
+        road=Road(values['friction'], values['rolling_resistance']),
+        max_time_s=values['max_time_s'],
+    )
+
+
+def properties_from_track(
+    track: VehicleTrack, parameters: Mapping[str, Any] | None = None
+) -> VehicleProperties | None:
+    """Return a vehicle's properties: its recorded properties message, else its parameters.
+
+    The parameters are the run's solver parameters (`vehicles.<id>.mass`, ...); None when
+    neither gives the vehicle's mass and yaw inertia.
+    """
+    if math.isnan(track.mass_kg) or math.isnan(track.yaw_inertia_kg_m2):
+        given = parameters or {}
+        values = {
+            spec.name: given.get(f'vehicles.{track.vehicle_id}.{spec.name}', spec.default)
+            for spec in VEHICLE_PARAMETERS
+        }
+        return vehicle_properties_from(track.vehicle_id, values)
+    return VehicleProperties(
+        vehicle_id=track.vehicle_id,
+        mass_kg=float(track.mass_kg),
+        yaw_inertia_kg_m2=float(track.yaw_inertia_kg_m2),
+        length_m=float(track.length_m),
+        width_m=float(track.width_m),
+        cg_to_front_m=track.cg_to_front_m,
+        cg_to_left_m=track.cg_to_left_m,
+        wheelbase_m=track.wheelbase_m,
+        cg_to_front_axle_m=track.cg_to_front_axle_m,
+        track_m=track.track_m,
+        cg_height_m=track.cg_height_m,
+        tyre_cornering_stiffness_n_per_rad=track.tyre_cornering_stiffness_n_per_rad,
+        wheels=track.wheels,
+        steer_rad=track.steer_rad,
+    )
 
 
 def _run_metadata(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, str]:
@@ -433,13 +543,13 @@ def _properties_decoder(schema: Schema | None, topic: str) -> Callable[[bytes], 
     definition: fields are only ever appended) is read with those. Another layout raises
     RecordingError naming both; a channel without a ros2msg schema is read as the current one.
     """
-    current = VehicleProperties.get_fields_and_field_types()
+    current = VehiclePropertiesMsg.get_fields_and_field_types()
     if schema is None or schema.encoding != SCHEMA_ENCODING or not schema.data:
-        return compile_deserializer(VehicleProperties)
+        return compile_deserializer(VehiclePropertiesMsg)
     recorded = _definition_field_names(schema.data.decode('utf-8', 'replace'))
     names = list(current)
     if recorded[: len(names)] == names:
-        return compile_deserializer(VehicleProperties)
+        return compile_deserializer(VehiclePropertiesMsg)
     if recorded and names[: len(recorded)] == recorded:
         # A stand-in class that declares the older definition's fields only.
         older = {name: current[name] for name in recorded}
@@ -472,6 +582,10 @@ def run_from_recording(path: str | os.PathLike[str], *, name: str | None = None)
     name = name or os.path.splitext(os.path.basename(path))[0]
     info = recording_info(path)
     parameters = recorded_parameters(info.metadata)
+    try:
+        runout = recorded_runout(info.metadata)
+    except ValueError as error:
+        raise RecordingError(f'{path}: the recorded run-out settings: {error}') from None
     configured = configured_input_topics(parameters)
     inputs: dict[str, tuple[str, str]] = {}  # topic -> (type, vehicle id)
     others: dict[str, str] = {}  # topic -> type
@@ -569,4 +683,5 @@ def run_from_recording(path: str | os.PathLike[str], *, name: str | None = None)
         parameters=parameters,
         input_topics=input_topics,
         impacts_topics=tuple(t for t, k in others.items() if k == IMPACT_TYPE),
+        runout=runout,
     )

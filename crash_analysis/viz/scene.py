@@ -412,7 +412,7 @@ def log_rest_position(
     entity_path: str,
     position_m: np.ndarray,
     yaw_rad: float,
-    label: str,
+    text: str,
     *,
     colour: Color = (235, 235, 235),
     footprint: Footprint | None = None,
@@ -421,10 +421,10 @@ def log_rest_position(
 ) -> None:
     """Log a vehicle's rest pose, static: CG, heading arrow (1.5 m), outline if given, label.
 
-    `position_m`: (2,) CG, world frame; `yaw_rad`: heading, CCW from world x; `label`: the
-    vehicle's name, written as `rest_label` has it. The label sits above the outline (or the
-    CG), clear of the vehicle's own label under it, moved off the `avoid` lines (the impacts'
-    arrows and contact planes), laid out at `metres_per_px`.
+    `position_m`: (2,) CG, world frame; `yaw_rad`: heading, CCW from world x; `text`: the label
+    (`rest_label`'s, say; '' for none). The label sits above the outline (or the CG), clear of
+    the vehicle's own label under it, moved off the `avoid` lines (the impacts' arrows and
+    contact planes), laid out at `metres_per_px`.
     """
     position_m = np.asarray(position_m, float)
     if position_m.shape != (2,) or not np.all(np.isfinite(position_m)):
@@ -451,7 +451,8 @@ def log_rest_position(
         rr.Points2D([position_m], colors=[colour], radii=0.12, draw_order=26.0),
         static=True,
     )
-    text = rest_label(label, position_m, yaw_rad)
+    if not text:
+        return
     size = label_size(text, metres_per_px)
     anchor = top + np.array([0.0, size.height_m + size.gap_m])
     always = np.array([np.iinfo(np.int64).max])  # static: shown after every arrow

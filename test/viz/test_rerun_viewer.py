@@ -19,6 +19,7 @@ from run_fixtures import synth_crash_run, write_run_mcap  # noqa: E402
 
 from crash_analysis.cli import view
 from crash_analysis.viz import rerun_logger as rl  # noqa: E402
+from crash_analysis.viz import run_drawing  # noqa: E402
 from crash_analysis.viz import viewer as rerun_viewer  # noqa: E402
 
 
@@ -64,10 +65,11 @@ def test_viewer_renders_vehicles_in_their_colours(tmp_path, env):
     # or an error screen (which has neither colour).
     assert n_audi > 2000 and n_mazda > 2000, (n_audi, n_mazda)
     # The impulse arrow is drawn in its own colour.
-    assert pixels_near(scene, rl.IMPULSE_COLOR) > 300
+    assert pixels_near(scene, run_drawing.IMPULSE_COLOR) > 300
     # The outlines at contact, in their own lighter colours.
     for index in (0, 1):
-        assert pixels_near(scene, rl.contact_color(rl.vehicle_color(index)), tol=12) > 1000
+        contact = run_drawing.contact_color(rl.vehicle_color(index))
+        assert pixels_near(scene, contact, tol=12) > 1000
     # The grid's major lines: light grey hairlines over the dark background, across the scene.
     grey = np.all(np.abs(scene[..., :3].astype(int) - scene[..., :1]) < 6, axis=-1)
     lit = grey & (scene[..., 0] > 60) & (scene[..., 0] < 120)

@@ -431,3 +431,59 @@ def test_a_properties_definition_of_other_fields_is_refused_naming_them(tmp_path
         r"fields \['vehicle_id', 'mass', 'yaw_moment', ",
     ):
         run_from_recording(path)
+
+
+def test_the_recorded_run_out_settings_are_read_typed_and_default_when_absent(tmp_path):
+    from crash_analysis.core.runout import Road
+    from crash_analysis.viz.run_data import RunOutSettings
+
+    run = synth_crash_run(0.1, rate_hz=20.0)
+    bare = run_from_recording(write_run_with_topics(run, tmp_path / 'bare.mcap'))
+    assert bare.runout == RunOutSettings() == RunOutSettings('tyres', Road(0.8, 0.015), 60.0)
+    recorded = {
+        'runout.model': 'simple',
+        'runout.friction': 0.5,
+        'runout.rolling_resistance': 0.01,
+        'runout.max_time_s': 20.0,
+        'solver.friction': 0.3,
+        'solver.model': 'kudlich_slibar',
+    }
+    path = write_run_with_topics(run, tmp_path / 'runout.mcap', parameters=recorded)
+    back = run_from_recording(path)
+    assert back.runout == RunOutSettings('simple', Road(0.5, 0.01), 20.0)
+    assert back.runout.parameters() == {k: v for k, v in recorded.items() if 'runout' in k}
+    # The road's friction and the run-out model are not the solver's friction and model.
+    assert (back.parameters['friction'], back.parameters['model']) == (0.3, 'kudlich_slibar')
+    only_friction = write_run_with_topics(
+        run, tmp_path / 'friction.mcap', parameters={'runout.friction': 0.5}
+    )
+    assert run_from_recording(only_friction).runout == RunOutSettings(road=Road(0.5))
+
+
+@pytest.mark.parametrize(
+    ('key', 'value', 'match'),
+    [
+        ('runout.friction', -0.5, r'runout.friction must be > 0, got -0.5'),
+        ('runout.model', 'ice', r"runout.model must be one of tyres, simple, got 'ice'"),
+        ('runout.max_time_s', 'long', r"runout: max_time_s must be a finite number, got 'long'"),
+    ],
+)
+def test_a_bad_recorded_run_out_setting_is_refused_naming_it(tmp_path, key, value, match):
+    from crash_analysis.bag.errors import RecordingError
+
+    path = write_run_with_topics(
+        synth_crash_run(0.1, rate_hz=20.0), tmp_path / 'bad.mcap', parameters={key: value}
+    )
+    with pytest.raises(RecordingError, match=f'the recorded run-out settings: {match}'):
+        run_from_recording(path)
+
+
+def test_a_track_without_a_properties_message_takes_its_properties_from_the_parameters():
+    from crash_analysis.viz.run_data import properties_from_track
+
+    track = dataclasses.replace(synth_crash_run(0.1, rate_hz=20.0).track('audi'), mass_kg=math.nan)
+    assert properties_from_track(track) is None
+    given = {'vehicles.audi.mass': 2300.0, 'vehicles.audi.yaw_inertia': 4277.0}
+    given |= {'vehicles.audi.length': 5.0, 'vehicles.audi.width': 1.9}
+    properties = properties_from_track(track, given)
+    assert (properties.mass_kg, properties.length_m) == (2300.0, 5.0)

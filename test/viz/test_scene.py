@@ -109,7 +109,12 @@ def test_log_rest_position_draws_the_pose_labelled(tmp_path):
     path = write_rrd(
         tmp_path / 'rest.rrd',
         lambda rec: scene.log_rest_position(
-            rec, '/vehicles/audi/rest', np.array([12.34, -4.51]), yaw, 'audi', footprint=footprint
+            rec,
+            '/vehicles/audi/rest',
+            np.array([12.34, -4.51]),
+            yaw,
+            scene.rest_label('audi', np.array([12.34, -4.51]), yaw),
+            footprint=footprint,
         ),
     )
     static = read_static(path)
@@ -133,6 +138,15 @@ def test_the_rest_label_gives_the_yaw_in_minus_180_to_180():
     assert scene.rest_label('mazda', np.array([0.0, 0.0]), math.radians(350.0)).endswith(
         ', -10 deg'
     )
+
+
+def test_log_rest_position_without_text_draws_no_label(tmp_path):
+    path = write_rrd(
+        tmp_path / 'rest.rrd',
+        lambda rec: scene.log_rest_position(rec, '/vehicles/a/rest', np.zeros(2), 0.0, ''),
+    )
+    static = read_static(path)
+    assert '/vehicles/a/rest/cg' in static and '/vehicles/a/rest/label' not in static
 
 
 def test_log_rest_position_refuses_a_bad_pose(tmp_path):
