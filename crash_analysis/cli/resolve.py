@@ -111,10 +111,6 @@ def samples_of(run: RunData) -> list[StateSample]:
     return samples
 
 
-def _optional(value: float) -> float | None:
-    return None if math.isnan(value) else float(value)
-
-
 def vehicle_order(run: RunData) -> list[str]:
     """Return the vehicles in the solver's order: its vehicle_ids parameter, else the impacts'."""
     ids = [t.vehicle_id for t in run.tracks]

@@ -35,6 +35,7 @@ from crash_analysis.core.impact import (
     paper_crash_bodies,
     solve_impact,
 )
+from crash_analysis.core.units import KMH_PER_MPS
 
 
 _SETTINGS_KEYS = (
@@ -105,7 +106,10 @@ def _paper_case(data: dict[str, Any]) -> tuple[BodyState, BodyState, ContactPlan
         row = _mapping(where, item, _PAPER_KEYS)
         if ('speed_mps' in row) == ('speed_kmh' in row):
             raise ValueError(f'{where}: give exactly one of speed_mps, speed_kmh')
-        speed = float(row['speed_mps']) if 'speed_mps' in row else float(row['speed_kmh']) / 3.6
+        if 'speed_mps' in row:
+            speed = float(row['speed_mps'])
+        else:
+            speed = float(row['speed_kmh']) / KMH_PER_MPS
         rows.append(
             {
                 'id': str(row.get('id', f'vehicle{k + 1}')),
@@ -258,12 +262,12 @@ def format_result(result: ImpactResult) -> str:
     lines.append(header)
     for v in result.vehicles:
         pdof = f'{v.pdof_deg:9.1f}' if math.isfinite(v.pdof_deg) else f'{"-":>9}'
-        ees = f'{v.ees_mps * 3.6:9.1f}' if math.isfinite(v.ees_mps) else f'{"-":>9}'
+        ees = f'{v.ees_mps * KMH_PER_MPS:9.1f}' if math.isfinite(v.ees_mps) else f'{"-":>9}'
         clock = f'{v.pdof_clock:6d}' if v.pdof_clock else f'{"-":>6}'
         lines.append(
-            f'{v.id:<12}{v.speed_mps * 3.6:11.2f}{v.velocity_mps[0]:9.3f}'
+            f'{v.id:<12}{v.speed_mps * KMH_PER_MPS:11.2f}{v.velocity_mps[0]:9.3f}'
             f'{v.velocity_mps[1]:9.3f}{v.yaw_rate_rad_s:9.3f}'
-            f'{v.delta_v_magnitude_mps * 3.6:9.2f}{v.delta_yaw_rate_rad_s:9.3f}'
+            f'{v.delta_v_magnitude_mps * KMH_PER_MPS:9.2f}{v.delta_yaw_rate_rad_s:9.3f}'
             f'{pdof}{clock}{ees}'
         )
     e = result.energy

@@ -13,6 +13,7 @@ import numpy as np
 
 from crash_analysis.core.contact import ContactEvent, StateSample
 from crash_analysis.core.pipeline import SolvedImpact
+from crash_analysis.core.units import KMH_PER_MPS
 from crash_analysis.core.vehicle import VehicleProperties
 
 
@@ -352,9 +353,10 @@ def impact_msg_to_dict(msg: ImpactResultMsg) -> dict:
         vehicles.append(
             {
                 'id': vehicle.vehicle_id,
-                'speed_before_kmh': math.hypot(vehicle.pre_impact.vx, vehicle.pre_impact.vy) * 3.6,
+                'speed_before_kmh': math.hypot(vehicle.pre_impact.vx, vehicle.pre_impact.vy)
+                * KMH_PER_MPS,
                 'speed_after_kmh': math.hypot(vehicle.post_impact.vx, vehicle.post_impact.vy)
-                * 3.6,
+                * KMH_PER_MPS,
                 'yaw_rate_before_rad_s': vehicle.pre_impact.yaw_rate,
                 'yaw_rate_after_rad_s': vehicle.post_impact.yaw_rate,
                 'delta_v_mps': vehicle.delta_v_magnitude,

@@ -22,6 +22,7 @@ from crash_analysis.bag.reader import read_messages
 from crash_analysis.core.impact import ImpactSettings
 from crash_analysis.core.pipeline import solve_contact
 from crash_analysis.ros.conversion import contact_event_from_impact_msg
+from crash_analysis.viz.run_data import run_from_recording, RunOutSettings
 
 
 MAIN_DOMAIN_ID = lease_test_domain()
@@ -68,6 +69,8 @@ def test_main_job_prints_the_comparison_and_writes_mcap_and_rrd(run):
     assert 'rest positions (tyres run-out, road friction 0.8' in stdout
     rest = stdout.split('rest positions', 1)[1].splitlines()
     assert [line.split()[0] for line in rest[2:4]] == ['audi', 'mazda']
+    # The scenario's run-out is recorded with the run (resolve and the marks read it).
+    assert run_from_recording(mcap).runout == RunOutSettings()
     rrd = mcap.with_suffix('.rrd')
     assert rrd.is_file()
     assert f'rerun {rrd}' in stdout
