@@ -59,6 +59,7 @@ DEFAULT_SCENARIO = 'paper_crash.yaml'
 # A pair in contact is apart again (a later contact is a new impact) once its gap exceeds the
 # solver's default separation_margin (core.contact.ContactDetector).
 CONTACT_RELEASE_M = 0.05
+PROPERTIES_GRACE_S = 0.2
 
 
 def default_scenario_path() -> pathlib.Path:
@@ -182,11 +183,20 @@ class ScenarioPlayer(Node):
     def wait_for_solver(
         self, executor: SingleThreadedExecutor, timeout_s: float, *, subscribers: int = 1
     ) -> bool:
-        """Spin until every state topic has that many subscribers, or timeout_s has passed."""
+        """Spin until every state and properties topic has that many subscribers (or timeout_s).
+
+        The properties are latched: a subscriber gets them when it matches, but a fast player
+        (--rate 0) could otherwise publish the first states before the solver has the
+        properties, and the solver drops states of vehicles it knows nothing of. So the player
+        also waits for the properties topics to match, then PROPERTIES_GRACE_S for delivery.
+        """
         deadline = time.monotonic() + timeout_s
+        publishers = [*self._state_pubs.values(), *self._latched]
         while time.monotonic() < deadline:
-            counts = [p.get_subscription_count() for p in self._state_pubs.values()]
-            if all(count >= subscribers for count in counts):
+            if all(p.get_subscription_count() >= subscribers for p in publishers):
+                grace = time.monotonic() + PROPERTIES_GRACE_S
+                while time.monotonic() < grace:
+                    executor.spin_once(timeout_sec=0.02)
                 return True
             executor.spin_once(timeout_sec=0.05)
         return False

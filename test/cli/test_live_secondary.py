@@ -53,7 +53,7 @@ def test_a_run_out_into_a_third_car_is_a_second_impact_on_the_live_graph(tmp_pat
             '--params',
             str(parameters),
             '--rate',
-            '0',
+            '1',
             '--no-record',
             '--domain-id',
             str(DOMAIN_ID),

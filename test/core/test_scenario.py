@@ -232,4 +232,4 @@ def test_the_paper_cars_carry_their_manufacturers_chassis():
         front_overhang = properties.cg_to_front_m - properties.cg_to_front_axle_m
         rear_overhang = properties.length_m - properties.wheelbase_m - front_overhang
         assert 0.9 <= front_overhang <= 1.0 and 1.0 <= rear_overhang <= 1.2
-        assert properties.wheels == (0.0, 0.0, 0.0, 0.0)  # the paper says nothing of braking
+        assert properties.wheels == (0.15,) * 4  # braked: assumed, the paper says nothing
