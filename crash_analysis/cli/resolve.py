@@ -198,6 +198,25 @@ def sample_period_ns(run: RunData) -> int | None:
     return int(np.median(joined)) if joined.size else None
 
 
+def rest_poses(variant: Variant) -> dict[str, dict[str, Any]]:
+    """Return where each vehicle of the variant's impacts ends its last run-out (SI).
+
+    ``rest_time_s`` is the stamp (s) at which it is at rest, or its time limit ran out
+    (``at_rest`` false); vehicles in no impact move as recorded and are not listed.
+    """
+    poses = {}
+    for vehicle_id, motions in variant.resimulation.runouts.items():
+        last = motions[-1]
+        rest = last.state_at(last.rest_ns)
+        poses[vehicle_id] = {
+            'rest_position_m': list(rest.position_m),
+            'rest_yaw_rad': rest.yaw_rad,
+            'rest_time_s': last.rest_ns / 1e9,
+            'at_rest': bool(getattr(last, 'at_rest', True)),
+        }
+    return poses
+
+
 def variant_name(settings: ImpactSettings) -> str:
     """Return a short file-name-safe name of a variant's settings, one per distinct settings.
 
@@ -642,6 +661,7 @@ def _resolve(options: argparse.Namespace) -> int:
                 'recording': str(recording),
                 'rows': rows,
                 'errors': {v.name: list(v.errors) for v in variants if v.errors},
+                'rest': {v.name: rest_poses(v) for v in variants},
             },
             indent=2,
             default=lambda v: float(v) if isinstance(v, np.floating) else str(v),

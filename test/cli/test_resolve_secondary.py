@@ -76,12 +76,18 @@ def test_a_secondary_impact_of_the_run_out_is_found_solved_and_recorded(tmp_path
     assert 0.9 * expected_gap_s < second['contact_time_s'] - first['contact_time_s']
     assert second['contact_time_s'] - first['contact_time_s'] < 1.1 * expected_gap_s
 
+    # c comes to rest ahead of where it stood, and the JSON says where, as the MCAP does.
+    rest = json.loads((out / 'chain-resolve.json').read_text())['rest'][rows[0]['variant']]
+    assert set(rest) == {'a', 'b', 'c'}
+    assert rest['c']['at_rest'] and rest['c']['rest_position_m'][0] > LENGTH_M + GAP_B_C_M
+
     variant = run_from_recording(out / f'chain-{rows[0]["variant"]}.mcap')
     assert len(variant.impacts) >= 2
     c = next(t for t in variant.tracks if t.vehicle_id == 'c')
     after = c.stamp_ns > START_NS + round(second['contact_time_s'] * 1e9) + 50_000_000
     assert np.all(c.velocity_mps[after][:5, 0] > 1.0)  # c is pushed on, re-simulated
     assert c.position_m[-1, 0] > LENGTH_M + GAP_B_C_M + 1.0
+    assert abs(c.position_m[-1, 0] - rest['c']['rest_position_m'][0]) < 0.05
 
 
 def test_the_simple_run_out_model_stays_selectable(tmp_path):
