@@ -20,7 +20,7 @@ from crash_analysis_msgs.msg import VehicleProperties, VehicleState
 from rclpy.serialization import serialize_message
 
 from crash_analysis.bag.writer import BagWriter
-from crash_analysis.cli.resolve import properties_of, runout_factory, solve_variants
+from crash_analysis.cli.resolve_variants import properties_of, runout_factory, solve_variants
 from crash_analysis.core.impact import ImpactSettings
 from crash_analysis.viz.run_data import run_from_recording
 

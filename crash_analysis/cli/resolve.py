@@ -18,7 +18,6 @@ the recorded sample period until it is at rest.
 import argparse
 from collections.abc import Sequence
 import csv
-from dataclasses import dataclass
 import itertools
 import json
 import math
@@ -26,387 +25,40 @@ import pathlib
 import sys
 from typing import Any
 
-from crash_analysis_msgs.msg import ImpactResult, VehicleState
 import numpy as np
 
 from crash_analysis.bag.errors import RecordingError
-from crash_analysis.bag.reader import read_messages, recording_info, schema_texts
-from crash_analysis.bag.writer import BagWriter, PARAMETERS_METADATA_NAME
-from crash_analysis.core.contact import StateSample
+from crash_analysis.bag.reader import read_messages
+from crash_analysis.cli.resolve_output import (
+    format_table,
+    FRICTION_MODELS,
+    IMPULSE_RATIO_MODELS,
+    table_rows,
+    write_variant_recording,
+)
+from crash_analysis.cli.resolve_variants import (
+    properties_of,
+    rest_poses,
+    runout_factory,
+    solve_variants,
+    Variant,
+)
 from crash_analysis.core.errors import CommandError, EXIT_FAILED, program, run_command
-from crash_analysis.core.impact import ImpactSettings, MODEL_SETTINGS, MODELS
+from crash_analysis.core.impact import ImpactSettings, MODELS
 from crash_analysis.core.parameters import (
     detector_options_from,
     impact_settings_from,
     NODE_PARAMETERS,
 )
-from crash_analysis.core.pipeline import resimulate, Resimulation, RunOutFactory, SolvedImpact
-from crash_analysis.core.runout import DEFAULT_MAX_TIME_S, Road, runout_for, RUNOUT_MODELS
-from crash_analysis.core.units import KMH_PER_MPS
-from crash_analysis.core.vehicle import VehicleProperties
-from crash_analysis.ros.cdr import compile_flat_deserializer, compile_serializer
-from crash_analysis.ros.conversion import impact_msg_from_solved, state_msg_from_sample
-from crash_analysis.ros.topics import IMPACTS_TOPIC
+from crash_analysis.core.runout import Road, RUNOUT_MODELS
 from crash_analysis.viz.run_data import (
-    IMPACT_TYPE,
-    properties_from_track,
     run_from_recording,
     RunData,
     RunOutSettings,
-    STATE_TYPE,
 )
 
 
-# Which options of the command each model uses (core.impact); the others are not multiplied.
-FRICTION_MODELS = frozenset(m for m, used in MODEL_SETTINGS.items() if 'friction' in used)
-IMPULSE_RATIO_MODELS = frozenset(
-    m for m, used in MODEL_SETTINGS.items() if 'impulse_ratio' in used
-)
 DEFAULTS = {spec.name: spec.default for spec in NODE_PARAMETERS}
-
-
-@dataclass(frozen=True)
-class Variant:
-    """One set of impact settings and the run it gives: its impacts and re-simulated motion."""
-
-    name: str
-    settings: ImpactSettings
-    resimulation: Resimulation
-
-    @property
-    def impacts(self) -> tuple[SolvedImpact, ...]:
-        """Return the variant's impacts in the order they happened."""
-        return self.resimulation.impacts
-
-    @property
-    def errors(self) -> tuple[str, ...]:
-        """Return the variant's failed solves."""
-        return self.resimulation.errors
-
-
-_STATE_STAMP = compile_flat_deserializer(VehicleState)
-_SERIALIZE_STATE = compile_serializer(VehicleState)
-_SERIALIZE_IMPACT = compile_serializer(ImpactResult)
-
-
-def samples_of(run: RunData) -> list[StateSample]:
-    """Return the run's recorded states as core samples, in stamp order."""
-    samples = []
-    for track in run.tracks:
-        for k in range(track.stamp_ns.size):
-            samples.append(
-                StateSample(
-                    vehicle_id=track.vehicle_id,
-                    stamp_ns=int(track.stamp_ns[k]),
-                    position_m=(float(track.position_m[k, 0]), float(track.position_m[k, 1])),
-                    yaw_rad=float(track.yaw_rad[k]),
-                    velocity_mps=(
-                        float(track.velocity_mps[k, 0]),
-                        float(track.velocity_mps[k, 1]),
-                    ),
-                    yaw_rate_rad_s=float(track.yaw_rate_rad_s[k]),
-                )
-            )
-    samples.sort(key=lambda s: s.stamp_ns)
-    return samples
-
-
-def vehicle_order(run: RunData) -> list[str]:
-    """Return the vehicles in the solver's order: its vehicle_ids parameter, else the impacts'."""
-    ids = [t.vehicle_id for t in run.tracks]
-    listed = list(run.parameters.get('vehicle_ids', []))
-    if listed:
-        if set(listed) >= set(ids):
-            return [v for v in listed if v in ids]
-    order: list[str] = []
-    for impact in run.impacts:
-        order += [v for v in impact.vehicle_ids if v not in order]
-    return order + [v for v in ids if v not in order]
-
-
-def properties_of(run: RunData) -> dict[str, VehicleProperties]:
-    """Return each recorded vehicle's properties; raises ValueError naming one that has none."""
-    properties = {}
-    for track in run.tracks:
-        recorded = properties_from_track(track, run.parameters)
-        if recorded is None:
-            raise ValueError(
-                f'vehicle {track.vehicle_id!r}: the recording has no properties '
-                f'(mass, yaw inertia) for it on /vehicles/{track.vehicle_id}/'
-                'properties'
-            )
-        properties[track.vehicle_id] = recorded
-    return properties
-
-
-def runout_factory(
-    model: str = 'tyres',
-    *,
-    friction: float = Road().friction,
-    rolling_resistance: float = Road().rolling_resistance,
-    max_time_s: float = DEFAULT_MAX_TIME_S,
-) -> RunOutFactory:
-    """Return what moves a vehicle from its post-impact state: the run-out model named."""
-
-    def motion(start: StateSample, properties: VehicleProperties) -> Any:
-        return runout_for(
-            start,
-            properties,
-            friction=friction,
-            model=model,
-            rolling_resistance=rolling_resistance,
-            max_time_s=max_time_s,
-        )
-
-    return motion
-
-
-def solve_variants(
-    run: RunData,
-    properties: dict[str, VehicleProperties],
-    settings_list: Sequence[ImpactSettings],
-    runout_of: RunOutFactory,
-    **detector_options: Any,
-) -> list[Variant]:
-    """Re-simulate the run once per settings; a failing solve is kept as the variant's error."""
-    samples = samples_of(run)
-    order = vehicle_order(run)
-    period = sample_period_ns(run)
-    return [
-        Variant(
-            variant_name(settings),
-            settings,
-            resimulate(
-                samples,
-                properties,
-                order,
-                settings,
-                runout_of,
-                extend_period_ns=period,
-                **detector_options,
-            ),
-        )
-        for settings in settings_list
-    ]
-
-
-def sample_period_ns(run: RunData) -> int | None:
-    """Return the median period between a vehicle's recorded states (None: too few)."""
-    gaps = [np.diff(t.stamp_ns) for t in run.tracks if t.stamp_ns.size > 1]
-    joined = np.concatenate(gaps) if gaps else np.zeros(0)
-    joined = joined[joined > 0]
-    return int(np.median(joined)) if joined.size else None
-
-
-def rest_poses(variant: Variant) -> dict[str, dict[str, Any]]:
-    """Return where each vehicle of the variant's impacts ends its last run-out (SI).
-
-    ``rest_time_s`` is the stamp (s) at which it is at rest, or its time limit ran out
-    (``at_rest`` false); vehicles in no impact move as recorded and are not listed.
-    """
-    poses = {}
-    for vehicle_id, motions in variant.resimulation.runouts.items():
-        last = motions[-1]
-        rest = last.state_at(last.rest_ns)
-        poses[vehicle_id] = {
-            'rest_position_m': list(rest.position_m),
-            'rest_yaw_rad': rest.yaw_rad,
-            'rest_time_s': last.rest_ns / 1e9,
-            'at_rest': bool(getattr(last, 'at_rest', True)),
-        }
-    return poses
-
-
-def variant_name(settings: ImpactSettings) -> str:
-    """Return a short file-name-safe name of a variant's settings, one per distinct settings.
-
-    It holds the model and the values that model uses: e (all), mu (kudlich_slibar), r or rc
-    (brach: the impulse ratio, |Pt/Pn| or a fraction of the critical one).
-    """
-    parts = [settings.model, f'e{_number(settings.restitution)}']
-    if settings.model == 'kudlich_slibar':
-        parts.append(f'mu{_number(settings.friction)}')
-    if settings.model == 'brach':
-        parts.append(
-            f'r{_number(settings.impulse_ratio)}'
-            if settings.impulse_ratio is not None
-            else f'rc{_number(settings.impulse_ratio_of_critical or 1.0)}'
-        )
-    return '-'.join(parts)
-
-
-def _number(value: float) -> str:
-    # Short as '%g' where that names the value exactly, else every digit: 0.1 and 0.1000001
-    # must not share a name.
-    short = f'{value:g}'
-    return short if float(short) == value else repr(float(value))
-
-
-def table_rows(variants: Sequence[Variant]) -> list[dict[str, Any]]:
-    """Return one flat row per variant and impact: the numbers a comparison needs."""
-    rows = []
-    for variant in variants:
-        for index, solved in enumerate(variant.impacts):
-            result = solved.result
-            row: dict[str, Any] = {
-                'variant': variant.name,
-                'impact': index,
-                'pair': '-'.join(solved.event.vehicle_ids),
-                'model': result.model,
-                'restitution': variant.settings.restitution,
-                'friction': (
-                    variant.settings.friction
-                    if variant.settings.model in FRICTION_MODELS
-                    else None
-                ),
-                'contact_time_s': solved.event.stamp_ns / 1e9,
-                'regime': result.regime,
-                'impulse_ns': math.hypot(*result.impulse_ns),
-                'normal_impulse_ns': result.normal_impulse_ns,
-                'tangential_impulse_ns': result.tangential_impulse_ns,
-                'critical_impulse_ratio': result.critical_impulse_ratio,
-                'energy_dissipated_j': result.energy.dissipated_j,
-            }
-            for k, outcome in enumerate(result.vehicles, start=1):
-                row |= {
-                    f'vehicle_{k}': outcome.id,
-                    f'speed_after_{k}_kmh': math.hypot(*outcome.velocity_mps) * KMH_PER_MPS,
-                    f'yaw_rate_after_{k}_rad_s': outcome.yaw_rate_rad_s,
-                    f'delta_v_{k}_kmh': outcome.delta_v_magnitude_mps * KMH_PER_MPS,
-                    f'pdof_{k}_deg': outcome.pdof_deg,
-                    f'ees_{k}_kmh': outcome.ees_mps * KMH_PER_MPS,
-                }
-            rows.append(row)
-    return rows
-
-
-def format_table(rows: Sequence[dict[str, Any]]) -> str:
-    """Return the rows as a fixed-width text table."""
-    columns = [
-        ('variant', 'variant', '{}'),
-        ('impact', '#', '{}'),
-        ('contact_time_s', 't s', '{:.3f}'),
-        ('regime', 'regime', '{}'),
-        ('impulse_ns', 'P (N*s)', '{:.0f}'),
-        ('speed_after_1_kmh', "v1' km/h", '{:.1f}'),
-        ('speed_after_2_kmh', "v2' km/h", '{:.1f}'),
-        ('yaw_rate_after_1_rad_s', "w1' 1/s", '{:.2f}'),
-        ('yaw_rate_after_2_rad_s', "w2' 1/s", '{:.2f}'),
-        ('delta_v_1_kmh', 'dV1 km/h', '{:.1f}'),
-        ('delta_v_2_kmh', 'dV2 km/h', '{:.1f}'),
-        ('energy_dissipated_j', 'E diss kJ', None),
-    ]
-    width = max([len(r['variant']) for r in rows] + [8]) + 2
-    pair = max([len(r['pair']) for r in rows] + [4]) + 2
-    header = f'{"variant":<{width}}{"pair":<{pair}}' + ''.join(
-        f'{title:>11}' for _, title, _ in columns[1:]
-    )
-    lines = [header]
-    for row in rows:
-        cells = [f'{row["variant"]:<{width}}{row["pair"]:<{pair}}']
-        for key, _, fmt in columns[1:]:
-            value = row[key]
-            cells.append(f'{value / 1e3:>11.1f}' if fmt is None else f'{fmt.format(value):>11}')
-        lines.append(''.join(cells))
-    return '\n'.join(lines)
-
-
-def write_variant_recording(
-    source: pathlib.Path,
-    target: pathlib.Path,
-    variant: Variant,
-    *,
-    world_frame: str,
-    run: RunData,
-    note: str,
-    runout: RunOutSettings,
-) -> None:
-    """Write a variant's run: recorded inputs up to each vehicle's first impact, then its motion.
-
-    Only VehicleState inputs are re-simulated; Odometry inputs are copied as recorded. States
-    sampled past the recording's end (the run-out continued to rest) are appended. The
-    parameter record holds the variant's impact settings and the `runout` that moved it.
-    """
-    info = recording_info(source)
-    schemas = schema_texts(source)
-    resimulation = variant.resimulation
-    skipped = {t.topic for t in info.topics if t.type_name == IMPACT_TYPE}
-    skipped |= {t.topic for t in info.topics if t.topic.endswith('/post_impact_state')}
-    vehicle_of = {topic: vehicle_id for vehicle_id, topic in run.input_topics.items()}
-    state_topics = {t.topic for t in info.topics if t.type_name == STATE_TYPE}
-    impacts_topic = run.impacts_topics[0] if run.impacts_topics else IMPACTS_TOPIC
-    with BagWriter(target) as writer:
-        for topic in info.topics:
-            if topic.topic in skipped:
-                continue
-            writer.add_topic(
-                topic.topic,
-                topic.type_name,
-                definition=schemas.get(topic.type_name, ''),
-                offered_qos_profiles=topic.offered_qos_profiles,
-                type_hash=topic.type_hash,
-            )
-        for message in read_messages(source, decode=False):
-            if message.topic in skipped:
-                continue
-            data = message.data
-            vehicle_id = vehicle_of.get(message.topic, '')
-            if vehicle_id in resimulation.runouts and message.topic in state_topics:
-                sec, nanosec = _STATE_STAMP(data)[:2]
-                state = resimulation.state_at(vehicle_id, sec * 1_000_000_000 + nanosec)
-                if state is not None:
-                    data = _SERIALIZE_STATE(state_msg_from_sample(state, world_frame))
-            writer.write(
-                message.topic,
-                data,
-                log_time_ns=message.log_time_ns,
-                publish_time_ns=message.publish_time_ns,
-            )
-        for sample in resimulation.extra_samples:
-            topic_name = run.input_topics.get(sample.vehicle_id)
-            if topic_name in state_topics:
-                writer.write(
-                    topic_name,
-                    _SERIALIZE_STATE(state_msg_from_sample(sample, world_frame)),
-                    log_time_ns=sample.stamp_ns,
-                    publish_time_ns=sample.stamp_ns,
-                )
-        if variant.impacts:
-            writer.add_topic(impacts_topic, IMPACT_TYPE)
-        for index, solved in enumerate(variant.impacts):
-            msg = impact_msg_from_solved(
-                solved, frame_id=world_frame, impact_index=index, solve_time_s=0.0
-            )
-            writer.write(
-                impacts_topic,
-                _SERIALIZE_IMPACT(msg),
-                log_time_ns=solved.event.stamp_ns,
-                publish_time_ns=solved.event.stamp_ns,
-            )
-        settings = variant.settings
-        recorded = dict(run.parameters) | {
-            'model': settings.model,
-            'restitution': settings.restitution,
-            'friction': settings.friction,
-        }
-        recorded |= runout.parameters()
-        if settings.impulse_ratio_of_critical is not None:  # a model without ratios keeps them
-            recorded |= {
-                'impulse_ratio': settings.impulse_ratio_of_critical,
-                'impulse_ratio_of_critical': True,
-            }
-        elif settings.impulse_ratio is not None:
-            recorded |= {
-                'impulse_ratio': settings.impulse_ratio,
-                'impulse_ratio_of_critical': False,
-            }
-        writer.add_metadata(
-            PARAMETERS_METADATA_NAME, {k: json.dumps(v) for k, v in recorded.items()}
-        )
-        writer.add_metadata(
-            'crash_analysis/run',
-            {'variant': variant.name, 'source': source.name, 'note': note},
-        )
 
 
 def recorded_values(run: RunData) -> dict[str, Any]:

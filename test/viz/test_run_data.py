@@ -358,7 +358,7 @@ def test_the_chassis_of_the_properties_messages_reaches_the_tracks(tmp_path):
     assert mazda.tyre_cornering_stiffness_n_per_rad == 50_000.0
     assert mazda.wheels == (0.15,) * 4 and mazda.steer_rad == 0.0
     # ... and the properties resolve builds from a recording.
-    from crash_analysis.cli.resolve import properties_of
+    from crash_analysis.cli.resolve_variants import properties_of
 
     properties = properties_of(back)
     for vehicle_id, chassis in CHASSIS.items():
@@ -380,7 +380,7 @@ def test_a_run_recorded_with_the_old_properties_definition_reads_with_default_ch
         assert (track.wheelbase_m, track.cg_to_front_axle_m, track.track_m) == (None,) * 3
         assert track.cg_height_m is None and track.tyre_cornering_stiffness_n_per_rad is None
         assert track.wheels == (0.0, 0.0, 0.0, 0.0) and track.steer_rad == 0.0
-    from crash_analysis.cli.resolve import properties_of
+    from crash_analysis.cli.resolve_variants import properties_of
 
     assert properties_of(back)['audi'].wheelbase_m is None
 
