@@ -18,6 +18,7 @@ the recorded sample period until it is at rest.
 import argparse
 from collections.abc import Sequence
 import csv
+from dataclasses import dataclass
 import itertools
 import json
 import math
@@ -168,6 +169,24 @@ def _non_negative(text: str) -> float:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=program('resolve'), description=__doc__.splitlines()[0])
     parser.add_argument('recording', type=pathlib.Path, help='a run recorded to MCAP')
+    add_variant_arguments(parser)
+    parser.add_argument(
+        '--out',
+        type=pathlib.Path,
+        default=None,
+        help='directory for the table and the variant MCAPs (default: beside the recording)',
+    )
+    parser.add_argument('--no-mcap', action='store_true', help='write only the table')
+    parser.add_argument(
+        '--force',
+        action='store_true',
+        help='overwrite the table and variant MCAPs of an earlier resolve',
+    )
+    return parser
+
+
+def add_variant_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options that make the variants: the impact grid and the run-out after it."""
     parser.add_argument(
         '--model', nargs='+', choices=MODELS, help='impact models (default: the recorded one)'
     )
@@ -218,19 +237,6 @@ def _parser() -> argparse.ArgumentParser:
         help='tyres model: rolling-resistance coefficient (default: the recorded one, else '
         f'{defaults.road.rolling_resistance:g})',
     )
-    parser.add_argument(
-        '--out',
-        type=pathlib.Path,
-        default=None,
-        help='directory for the table and the variant MCAPs (default: beside the recording)',
-    )
-    parser.add_argument('--no-mcap', action='store_true', help='write only the table')
-    parser.add_argument(
-        '--force',
-        action='store_true',
-        help='overwrite the table and variant MCAPs of an earlier resolve',
-    )
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -266,9 +272,21 @@ def _check_outputs(paths: Sequence[pathlib.Path], recording: pathlib.Path, *, fo
         )
 
 
-def _resolve(options: argparse.Namespace) -> int:
-    recording = options.recording
-    run = run_from_recording(recording)
+@dataclass(frozen=True)
+class Resolved:
+    """A run re-solved: its variants, the grid they came from, the run-out, the values used."""
+
+    variants: list[Variant]
+    grid: list[ImpactSettings]
+    runout: RunOutSettings
+    values: dict[str, Any]
+
+
+def resolve_run(run: RunData, options: argparse.Namespace) -> Resolved:
+    """Re-simulate `run` once per variant of the options (`add_variant_arguments`).
+
+    Raises ValueError naming a value out of range.
+    """
     properties = properties_of(run)
     values = recorded_values(run)
     grid = settings_grid(options, values)
@@ -280,6 +298,19 @@ def _resolve(options: argparse.Namespace) -> int:
         max_time_s=runout.max_time_s,
     )
     variants = solve_variants(run, properties, grid, runout_of, **detector_options_from(values))
+    return Resolved(variants, grid, runout, values)
+
+
+def _resolve(options: argparse.Namespace) -> int:
+    recording = options.recording
+    run = run_from_recording(recording)
+    resolved = resolve_run(run, options)
+    variants, grid, runout, values = (
+        resolved.variants,
+        resolved.grid,
+        resolved.runout,
+        resolved.values,
+    )
     if not any(v.impacts or v.errors for v in variants):
         raise CommandError(
             f'{recording}: the detector finds no impact in the recorded states', EXIT_FAILED
