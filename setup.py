@@ -31,7 +31,11 @@ setup(
         'matplotlib',
         'tqdm',
     ],
-    extras_require={'test': ['pytest', 'hypothesis']},
+    # batch: Ray for `batch resolve` and `reconstruct --address` (docs/batch.md); Parquet tables.
+    extras_require={
+        'test': ['pytest', 'hypothesis', 'psutil', 'pyarrow'],
+        'batch': ['ray[data,client]', 'pyarrow'],
+    },
     tests_require=['pytest'],
     zip_safe=True,
     maintainer='crash_analysis developers',

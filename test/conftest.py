@@ -15,7 +15,7 @@ os.environ.setdefault('ROS_LOG_DIR', os.path.join('/tmp', 'crash_analysis-test-r
 
 
 TEST_ROOT = pathlib.Path(__file__).resolve().parent
-LAYERS = ('core', 'bag', 'ros', 'viz', 'nodes', 'cli', 'reconstruct')
+LAYERS = ('core', 'bag', 'ros', 'viz', 'nodes', 'cli', 'reconstruct', 'batch')
 
 
 def pytest_collection_modifyitems(items: list) -> None:

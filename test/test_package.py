@@ -135,16 +135,17 @@ def test_importing_the_package_does_not_import_rclpy():
 
 PACKAGE = REPO / 'crash_analysis'
 # Which layers each layer may import (the direction of the arrows: cli -> nodes -> ros, viz,
-# bag -> core; cli -> reconstruct (scipy, matplotlib) -> bag, core; the main job starts and
-# listens to nodes).
+# bag -> core; cli -> reconstruct (scipy, matplotlib) -> bag, core; cli -> batch (Ray) -> core;
+# the main job starts and listens to nodes).
 LAYERS_BELOW = {
     'core': {'core'},
+    'batch': {'core', 'batch'},
     'bag': {'core', 'bag'},
     'reconstruct': {'core', 'bag', 'reconstruct'},
     'ros': {'core', 'bag', 'ros'},
     'viz': {'core', 'bag', 'ros', 'viz'},
     'nodes': {'core', 'bag', 'ros', 'viz', 'nodes'},
-    'cli': {'core', 'bag', 'ros', 'viz', 'nodes', 'reconstruct', 'cli'},
+    'cli': {'core', 'bag', 'ros', 'viz', 'nodes', 'reconstruct', 'batch', 'cli'},
 }
 
 
@@ -269,3 +270,24 @@ def test_the_code_passes_the_linter():
         [ruff, 'check', '--no-cache', '.'], cwd=REPO, capture_output=True, text=True
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+_EVERY_MODULE = """
+import importlib, pkgutil, sys
+import crash_analysis
+names = [m.name for m in pkgutil.walk_packages(crash_analysis.__path__, 'crash_analysis.')]
+for name in names:
+    if name != 'crash_analysis.__main__':
+        importlib.import_module(name)
+print(len(names), sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.')))
+"""
+
+
+def test_importing_every_module_of_the_package_imports_no_ray():
+    # Ray is an optional extra: it is imported only when a batch actually runs.
+    result = subprocess.run(
+        [sys.executable, '-c', _EVERY_MODULE], capture_output=True, text=True, cwd=REPO
+    )
+    assert result.returncode == 0, result.stderr
+    count, imported = result.stdout.split(' ', 1)
+    assert int(count) > 100 and imported.strip() == '[]', result.stdout
