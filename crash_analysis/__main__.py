@@ -26,6 +26,11 @@ COMMANDS = {
         'main',
         'fit the speeds of a crash to its evidence, with their uncertainty',
     ),
+    'batch': (
+        'crash_analysis.cli.batch',
+        'main',
+        're-solve many recordings on Ray (batch resolve RUNS... --out DIR)',
+    ),
     'view': ('crash_analysis.cli.view', 'main', 'show MCAP runs in Rerun'),
     'recover': ('crash_analysis.cli.recover', 'main', 'repair a killed recording'),
 }
