@@ -12,7 +12,9 @@ recorded truth beside the fit. No ROS graph is used.
 """
 
 import argparse
+from collections.abc import Callable
 import csv
+from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
@@ -24,9 +26,12 @@ import numpy as np
 
 from crash_analysis.bag.case_files import read_mapping
 from crash_analysis.bag.errors import RecordingError
-from crash_analysis.core.errors import CommandError, program, run_command
+from crash_analysis.batch.cluster import check_options
+from crash_analysis.cli.batch_options import add_cluster_arguments
+from crash_analysis.core.errors import CommandError, EXIT_FAILED, program, run_command
 from crash_analysis.core.reconstruct.case import case_from_mapping, ReconstructionCase
 from crash_analysis.core.reconstruct.evidence import observed_and_sigma, predicted
+from crash_analysis.core.reconstruct.sampling import CHUNK_SAMPLES
 from crash_analysis.core.units import KMH_PER_MPS
 
 
@@ -67,6 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
         help=f'seed of the global search and the Monte Carlo draws (default {DEFAULT_SEED})',
     )
     parser.add_argument(
+        '--chunk-samples',
+        type=int,
+        default=CHUNK_SAMPLES,
+        metavar='K',
+        help=f'Monte Carlo samples per seeded chunk, the unit of work (default {CHUNK_SAMPLES}); '
+        'the same seed and K give the same samples',
+    )
+    add_cluster_arguments(parser, default=None)
+    parser.add_argument(
         '--out', metavar='DIR', help='write result.json, samples.csv and the PNGs here'
     )
     parser.add_argument('--report', metavar='FILE.html', help='write a self-contained HTML report')
@@ -96,6 +110,12 @@ def _run(args: argparse.Namespace) -> int:
         raise CommandError(f'--monte-carlo must be >= 0, got {args.monte_carlo}')
     if args.seed < 0:
         raise CommandError(f'--seed must be >= 0, got {args.seed}')
+    if args.chunk_samples < 1:
+        raise CommandError(f'--chunk-samples must be >= 1, got {args.chunk_samples}')
+    if args.address is None and (args.workers is not None or args.dashboard):
+        raise CommandError(
+            '--workers and --dashboard size a local Ray cluster: give --address local too'
+        )
     path = Path(args.case)
     truth = None
     if path.suffix.lower() == '.mcap':
@@ -114,7 +134,18 @@ def _run(args: argparse.Namespace) -> int:
         case = case_from_mapping(mapping)
     except ValueError as error:
         raise CommandError(f'{path}: {error}') from None
-    result, mc = solve(case, args.monte_carlo, args.seed, quiet=args.json)
+    cluster = None
+    if args.address is not None:
+        check_options(args.address, args.workers)
+        cluster = Cluster(args.address, args.workers, args.dashboard)
+    result, mc = solve(
+        case,
+        args.monte_carlo,
+        args.seed,
+        quiet=args.json,
+        chunk_samples=args.chunk_samples,
+        cluster=cluster,
+    )
     doc = document(case, result, mc, name=str(path), truth=truth)
     if args.out:
         write_outputs(Path(args.out), doc, mc)
@@ -127,10 +158,48 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+@dataclass(frozen=True)
+class Cluster:
+    """The Ray cluster the Monte Carlo chunks run on (crash_analysis.batch.cluster)."""
+
+    address: str
+    workers: int | None = None
+    dashboard: bool = False
+
+    def map_chunks(
+        self,
+        function: Callable[[Any, Any], Any],
+        work: list[Any],
+        shared: Any,
+        done: Callable[[int], None],
+    ) -> list[Any]:
+        """Refit the chunks as Ray tasks; a chunk that fails for good ends the command."""
+        from crash_analysis.batch.cluster import connected
+        from crash_analysis.batch.tasks import Failed, map_on_ray
+
+        with connected(self.address, workers=self.workers, dashboard=self.dashboard) as ray:
+            parts = map_on_ray(ray, function, work, shared, done)
+        for index, part in enumerate(parts):
+            if isinstance(part, Failed):
+                raise CommandError(
+                    f'Monte Carlo chunk {index} failed on Ray: {part.reason}', EXIT_FAILED
+                )
+        return parts
+
+
 def solve(
-    case: ReconstructionCase, samples: int, seed: int, *, quiet: bool = False
+    case: ReconstructionCase,
+    samples: int,
+    seed: int,
+    *,
+    quiet: bool = False,
+    chunk_samples: int = CHUNK_SAMPLES,
+    cluster: Cluster | None = None,
 ) -> tuple[Any, Any]:
-    """Fit the case and, for samples > 0, run its Monte Carlo; progress bars on a terminal."""
+    """Fit the case and, for samples > 0, run its Monte Carlo (here, or on `cluster`).
+
+    Progress bars on a terminal (stderr).
+    """
     from crash_analysis.reconstruct.fit import fit, Problem
     from crash_analysis.reconstruct.monte_carlo import monte_carlo
 
@@ -141,7 +210,14 @@ def solve(
     mc = None
     if samples:
         with _bar(show, samples, 'Monte Carlo', 'samples') as bar:
-            mc = monte_carlo(result, samples, seed, progress=bar.update)
+            mc = monte_carlo(
+                result,
+                samples,
+                seed,
+                chunk_samples=chunk_samples,
+                progress=bar.update,
+                map_chunks=None if cluster is None else cluster.map_chunks,
+            )
     return result, mc
 
 

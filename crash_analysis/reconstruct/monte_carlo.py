@@ -55,6 +55,15 @@ class MonteCarloResult:
         return self.columns['valid']
 
 
+# How the chunks are refitted: map(refit_chunk, chunks, shared, done) -> the chunks' columns in
+# chunk order, calling done(i) as chunk i finishes. The default is a loop in this process;
+# crash_analysis.batch.tasks maps them over Ray workers.
+ChunkMap = Callable[
+    [Callable[[Chunk, Any], dict[str, np.ndarray]], list[Chunk], Any, Callable[[int], None]],
+    list[dict[str, np.ndarray]],
+]
+
+
 def monte_carlo(
     result: FitResult,
     samples: int,
@@ -62,13 +71,21 @@ def monte_carlo(
     *,
     chunk_samples: int = CHUNK_SAMPLES,
     progress: Callable[[int], None] | None = None,
+    map_chunks: ChunkMap | None = None,
 ) -> MonteCarloResult:
-    """Refit `samples` seeded samples around a fit; see the module."""
-    parts = []
-    for chunk in chunks(samples, seed, chunk_samples):
-        parts.append(run_chunk(result.problem, result.best.theta, chunk))
+    """Refit `samples` seeded samples around a fit; see the module.
+
+    `map_chunks` runs the chunks elsewhere (Ray workers); each chunk depends only on the fit and
+    its own seed, so the samples and percentiles are bit-identical to the local loop's.
+    """
+    work = list(chunks(samples, seed, chunk_samples))
+
+    def done(index: int) -> None:
         if progress is not None:
-            progress(len(chunk))
+            progress(len(work[index]))
+
+    shared = (result.problem, result.best.theta)
+    parts = (map_chunks or _map_here)(refit_chunk, work, shared, done)
     columns = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
     return MonteCarloResult(
         samples=samples,
@@ -101,6 +118,25 @@ def percentiles(problem: Problem, columns: dict[str, np.ndarray]) -> dict[str, d
         else:
             out[name] = {f'p{q:02d}': float('nan') for q in PERCENTILES}
     return out
+
+
+def refit_chunk(chunk: Chunk, shared: tuple[Problem, np.ndarray]) -> dict[str, np.ndarray]:
+    """Return :func:`run_chunk` of a chunk; `shared` is (problem, best fit) (a task's form)."""
+    problem, theta_hat = shared
+    return run_chunk(problem, theta_hat, chunk)
+
+
+def _map_here(
+    function: Callable[[Chunk, Any], dict[str, np.ndarray]],
+    work: list[Chunk],
+    shared: Any,
+    done: Callable[[int], None],
+) -> list[dict[str, np.ndarray]]:
+    parts = []
+    for index, chunk in enumerate(work):
+        parts.append(function(chunk, shared))
+        done(index)
+    return parts
 
 
 def run_chunk(problem: Problem, theta_hat: np.ndarray, chunk: Chunk) -> dict[str, np.ndarray]:
