@@ -5,6 +5,8 @@ import hashlib
 import math
 import shlex
 import shutil
+import subprocess
+import sys
 
 from batch_fixtures import run_command, write_fleet, write_miss
 import pyarrow.parquet as pq
@@ -158,3 +160,22 @@ def test_an_earlier_table_is_kept_unless_forced(fleet, tmp_path):
     assert again.returncode == 2 and 'refusing to overwrite' in again.stderr
     assert (tmp_path / 'batch-resolve.csv').read_bytes() == before
     assert run_command(*args, '--force').returncode == 0
+
+
+def test_without_ray_installed_the_command_says_how_to_install_it(fleet, tmp_path):
+    code = (
+        'import sys; sys.modules["ray"] = None\n'  # import ray raises ImportError
+        'from crash_analysis.cli.batch import main\n'
+        f'sys.exit(main(["resolve", {str(fleet[1][0])!r}, "--out", {str(tmp_path)!r}]))'
+    )
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert "Ray is not installed: pip install 'crash_analysis[batch]'" in line, line
+    # --local needs no Ray.
+    local = subprocess.run(
+        [sys.executable, '-c', code.replace('"--out"', '"--local", "--out"')],
+        capture_output=True,
+        text=True,
+    )
+    assert local.returncode == 0, local.stderr
