@@ -1,6 +1,7 @@
 """Batch work on Ray against the plain loop (not a test; run it by hand).
 
     python benchmarks/bench_batch.py [--recordings 500] [--samples 10000] [--skip-mc]
+        [--skip-resolve] [--loop-samples N] [--mc-workers 1 2]
 
 1. Writes --recordings simulated runs of the paper crash (scenarios/paper_crash.yaml) with each
    vehicle's speed scaled by a random 0.8..1.2 (crash_analysis.cli.scenario_runs: the
@@ -15,8 +16,8 @@
    start: all of a recording), each against (c)'s whole re-solve.
 3. Times `reconstruct --monte-carlo --samples` of the worked example
    (scenarios/reconstruction_example.yaml) after one fit: the local loop, Ray with 1 and 2
-   workers (chunks of 1024 samples), samples/s, and checks that the percentiles agree bit for
-   bit.
+   workers (chunks of 1024 samples; --mc-workers), samples/s, and checks that the samples
+   agree bit for bit (with --loop-samples below --samples, the loop's are the runs' prefix).
 
 OMP/BLAS threads are pinned to one, as the rest of the package's benchmarks do.
 """
@@ -131,18 +132,21 @@ def bench_read_mcap(paths: list[Path], resolve_s: float) -> None:
     )
 
 
-def bench_monte_carlo(samples: int) -> None:
+def bench_monte_carlo(samples: int, loop_samples: int, workers_list: list[int]) -> None:
     case = case_from_mapping(read_mapping(ROOT / 'scenarios' / 'reconstruction_example.yaml'))
     print(f'\n== Monte Carlo, {samples} samples of the worked example (one fit first)')
     start = time.perf_counter()
     result = fit(Problem.of(case), seed=1)
     print(f'fit: {time.perf_counter() - start:.1f} s')
     start = time.perf_counter()
-    here = monte_carlo(result, samples, seed=1)
+    here = monte_carlo(result, loop_samples, seed=1)
     t_local = time.perf_counter() - start
-    print(f'plain loop        {t_local:8.1f} s  {samples / t_local:7.1f} samples/s')
+    print(
+        f'plain loop        {t_local:8.1f} s  {loop_samples / t_local:7.1f} samples/s'
+        f'   ({loop_samples} samples)'
+    )
     rates = {}
-    for workers in (1, 2):
+    for workers in workers_list:
         start = time.perf_counter()
         with connected(LOCAL, workers=workers) as ray:
             started = time.perf_counter() - start
@@ -154,15 +158,21 @@ def bench_monte_carlo(samples: int) -> None:
             there = monte_carlo(result, samples, seed=1, map_chunks=map_chunks)
             elapsed = time.perf_counter() - start
         rates[workers] = samples / elapsed
-        same = there.percentiles == here.percentiles and all(
-            np.array_equal(there.columns[k], here.columns[k], equal_nan=True) for k in here.columns
-        )
+        # The loop's samples are a prefix of the run's (chunks are seeded by their index).
+        same = all(
+            np.array_equal(there.columns[k][:loop_samples], here.columns[k], equal_nan=True)
+            for k in here.columns
+        ) and (loop_samples < samples or there.percentiles == here.percentiles)
         print(
             f'Ray, {workers} worker{"s" * (workers > 1)}    {elapsed:8.1f} s  '
             f'{rates[workers]:7.1f} samples/s   (start-up {started:.1f} s; '
             f'bit-identical to the loop: {same})'
         )
-    print(f'speed-up 2 over 1 worker: {rates[2] / rates[1]:.2f}x')
+    loop_rate = loop_samples / t_local
+    for workers, rate in rates.items():
+        print(f'speed-up {workers} worker(s) over the loop: {rate / loop_rate:.2f}x')
+    if 1 in rates and 2 in rates:
+        print(f'speed-up 2 over 1 worker: {rates[2] / rates[1]:.2f}x')
 
 
 def main() -> int:
@@ -170,8 +180,20 @@ def main() -> int:
     parser.add_argument('--recordings', type=int, default=500)
     parser.add_argument('--samples', type=int, default=10_000)
     parser.add_argument('--skip-mc', action='store_true')
+    parser.add_argument('--skip-resolve', action='store_true')
+    parser.add_argument(
+        '--loop-samples',
+        type=int,
+        default=None,
+        help='samples of the plain-loop baseline (default --samples; a multiple of 1024 to '
+        'compare its samples with the prefix of the Ray runs)',
+    )
+    parser.add_argument('--mc-workers', type=int, nargs='+', default=[1, 2])
     args = parser.parse_args()
     print(f'{os.cpu_count()} CPUs; Ray {__import__("ray").__version__}')
+    if not args.skip_mc and args.skip_resolve:
+        bench_monte_carlo(args.samples, args.loop_samples or args.samples, args.mc_workers)
+        return 0
     with tempfile.TemporaryDirectory(prefix='bench_batch_') as folder:
         start = time.perf_counter()
         scenario = load_scenario(ROOT / 'scenarios' / 'paper_crash.yaml')
@@ -184,7 +206,7 @@ def main() -> int:
         resolve_s = bench_resolve(paths)
         bench_read_mcap(paths, resolve_s)
     if not args.skip_mc:
-        bench_monte_carlo(args.samples)
+        bench_monte_carlo(args.samples, args.loop_samples or args.samples, args.mc_workers)
     return 0
 
 
