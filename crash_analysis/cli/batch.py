@@ -30,7 +30,7 @@ from crash_analysis.batch.table import write_tables
 from crash_analysis.batch.tasks import Failed, map_local, map_on_ray
 from crash_analysis.cli.batch_options import add_cluster_arguments
 from crash_analysis.cli.resolve import add_variant_arguments, DEFAULTS, resolve_run, settings_grid
-from crash_analysis.cli.resolve_output import table_rows
+from crash_analysis.cli.resolve_output import FRICTION_MODELS, IMPULSE_RATIO_MODELS, table_rows
 from crash_analysis.core.errors import CommandError, EXIT_FAILED, program, run_command
 from crash_analysis.viz.run_data import run_from_recording
 
@@ -102,9 +102,9 @@ def rerun_command(path: str, settings: Any, runout: Any) -> str:
     """Return the `resolve` command that computes a variant's rows again (a shell line)."""
     args = ['python', '-m', 'crash_analysis', 'resolve', path, '--model', settings.model]
     args += ['--restitution', repr(settings.restitution)]
-    if settings.model == 'kudlich_slibar':
+    if settings.model in FRICTION_MODELS:
         args += ['--friction', repr(settings.friction)]
-    if settings.model == 'brach':
+    if settings.model in IMPULSE_RATIO_MODELS:
         if settings.impulse_ratio is not None:
             args += ['--impulse-ratio', repr(settings.impulse_ratio)]
         else:
@@ -135,15 +135,14 @@ def resolve_recording(path: pathlib.Path, options: argparse.Namespace) -> list[d
     rows = []
     for variant in resolved.variants:
         settings = variant.settings
+        ratios = settings.model in IMPULSE_RATIO_MODELS
         row = base | {
             'variant': variant.name,
             'model': settings.model,
             'restitution': settings.restitution,
-            'friction': settings.friction if settings.model == 'kudlich_slibar' else None,
-            'impulse_ratio': settings.impulse_ratio if settings.model == 'brach' else None,
-            'impulse_ratio_of_critical': (
-                settings.impulse_ratio_of_critical if settings.model == 'brach' else None
-            ),
+            'friction': settings.friction if settings.model in FRICTION_MODELS else None,
+            'impulse_ratio': settings.impulse_ratio if ratios else None,
+            'impulse_ratio_of_critical': settings.impulse_ratio_of_critical if ratios else None,
             'runout_model': runout.model,
             'runout_friction': runout.road.friction,
             'rolling_resistance': runout.road.rolling_resistance,
