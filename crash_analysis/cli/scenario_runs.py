@@ -117,7 +117,15 @@ def write_scenario_recording(
         impacts = sorted(enumerate(run.impacts), key=lambda item: item[1].event.stamp_ns)
         samples = approach(scenario) + list(run.extra_samples)
         samples.sort(key=lambda s: s.stamp_ns)
-        overlap_seen: dict[str, set[int]] = {}
+        # Each vehicle's first impact: the sample that showed its overlap is written as its
+        # approach, as on a live graph (the solver saw it, then the player moved the vehicle
+        # from the impact on); later samples are the run-out.
+        first_impact: dict[str, int] = {}
+        for solved in run.impacts:
+            for vehicle_id in solved.event.vehicle_ids:
+                stamp = solved.event.stamp_ns
+                first_impact[vehicle_id] = min(stamp, first_impact.get(vehicle_id, stamp))
+        overlap_written: set[str] = set()
         for sample in samples:
             while impacts and impacts[0][1].event.stamp_ns <= sample.stamp_ns:
                 index, solved = impacts.pop(0)
@@ -126,12 +134,13 @@ def write_scenario_recording(
                 )
                 stamp = solved.event.stamp_ns
                 writer.write(IMPACTS_TOPIC, _IMPACT(msg), log_time_ns=stamp, publish_time_ns=stamp)
-            # The sample that showed the overlap is the vehicle's approach, as on a live graph
-            # (the solver saw it, then the player moved the vehicle from the impact on).
-            seen = overlap_seen.setdefault(sample.vehicle_id, set())
-            first = _first_impact_ns(run, sample.vehicle_id)
-            if first is not None and sample.stamp_ns >= first and not seen:
-                seen.add(sample.stamp_ns)
+            vehicle_id = sample.vehicle_id
+            if (
+                vehicle_id in first_impact
+                and sample.stamp_ns >= first_impact[vehicle_id]
+                and vehicle_id not in overlap_written
+            ):
+                overlap_written.add(vehicle_id)
                 state = sample
             else:
                 state = run.state_at(sample.vehicle_id, sample.stamp_ns) or sample
@@ -157,11 +166,6 @@ def _parameters(scenario: Scenario, settings: ImpactSettings) -> dict[str, str]:
         'runout.max_time_s': scenario.runout_max_time_s,
     }
     return {key: json.dumps(value) for key, value in values.items()}
-
-
-def _first_impact_ns(run: Resimulation, vehicle_id: str) -> int | None:
-    stamps = [s.event.stamp_ns for s in run.impacts if vehicle_id in s.event.vehicle_ids]
-    return min(stamps, default=None)
 
 
 def _at(initial: StateSample, stamp_ns: int) -> StateSample:
